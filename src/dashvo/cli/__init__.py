@@ -1,0 +1,1 @@
+"""The `dashvo` command: argument parsing and the subcommands. Only this package prints."""

@@ -1,0 +1,236 @@
+"""All tunables of the pipeline in one dataclass tree, loadable from TOML.
+
+The default preset is the paper's (see ../shared/docs/METHOD.md); every value can be overridden
+from a TOML file whose tables mirror the dataclass names (`[detect]`, `[track]`, ...).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from dashvo.errors import ConfigError
+from dashvo.speed.config import SpeedConfig
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+
+@dataclass
+class InputConfig:
+    """How frames are read and resized before processing."""
+
+    process_width: int = 800  # frames wider than this are downscaled (paper: 800 px)
+    max_frames: int = 0  # 0: all frames
+    min_frames: int = 3  # fewer frames than this is an error
+
+
+@dataclass
+class DetectConfig:
+    """FAST corners on a grid; a cell is refilled only when it runs short of features."""
+
+    grid_rows: int = 2  # paper: 2x2 quadrants
+    grid_cols: int = 2
+    # One value per grid row, top to bottom (a single value applies to all rows).
+    fast_threshold: list[int] = field(default_factory=lambda: [30, 15])
+    cell_target: list[int] = field(default_factory=lambda: [30, 70])
+    refill_ratio: float = 0.7  # refill a cell when it holds fewer than ratio * target
+    min_distance: float = 10.0  # px between a new corner and any live feature
+    max_features: int = 200
+    border: int = 12  # px kept clear at the image edges
+
+
+@dataclass
+class TrackConfig:
+    """Per-feature correlation-filter trackers with strikes."""
+
+    tracker: str = "mosse"  # "mosse" (batched correlation filters) or "opencv-mosse"
+    fallback: str = "medianflow"  # "medianflow" (forward-backward LK) or "none"
+    patch_size: int = 32  # px, square correlation window (power of two is fastest)
+    learning_rate: float = 0.125  # MOSSE filter update rate (Bolme et al.: 0.125)
+    psr_threshold: float = 8.0  # peak-to-sidelobe ratio below which MOSSE has failed
+    predict: bool = True  # predict each feature from its own recent motion before tracking
+    min_movement: float = 0.05  # px/frame; less counts as "no movement"
+    max_strikes: int = 5
+    history: int = 32  # positions kept per feature (must exceed motion.interval)
+    fb_threshold: float = 1.0  # px, forward-backward error allowed for the fallback
+
+
+@dataclass
+class MotionConfig:
+    """Relative motion from the essential matrix every `interval` frames."""
+
+    interval: int = 3  # n: frames between essential-matrix estimates
+    estimator: str = "lmeds"  # "lmeds" (paper), "ransac", "magsac"
+    ransac_threshold: float = 1.0  # px, for ransac / magsac
+    confidence: float = 0.999
+    selection: str = "heuristic"  # "heuristic" (paper) or "cheirality" (recoverPose)
+    min_features: int = 12  # fewer features alive over the window: the pose holds
+    min_parallax: float = 0.5  # px median displacement below which the camera is still
+    sideways_ratio: float = 2.0  # |tx| > ratio * |tz|: sideways, translation set to zero
+    allow_reverse: bool = False  # accept backward translation (else flipped to forward)
+    max_rotation_deg: float = 30.0  # rotation larger than this between estimates: rejected
+
+
+@dataclass
+class Config:
+    """The whole pipeline's configuration."""
+
+    input: InputConfig = field(default_factory=InputConfig)
+    detect: DetectConfig = field(default_factory=DetectConfig)
+    track: TrackConfig = field(default_factory=TrackConfig)
+    motion: MotionConfig = field(default_factory=MotionConfig)
+    speed: SpeedConfig = field(default_factory=SpeedConfig)
+
+    def validate(self) -> Config:
+        """Raise ConfigError for values the pipeline cannot run with."""
+        d, t, m = self.detect, self.track, self.motion
+        for name, values in (("fast_threshold", d.fast_threshold), ("cell_target", d.cell_target)):
+            if len(values) not in (1, d.grid_rows):
+                raise ConfigError(
+                    f"detect.{name} needs 1 or grid_rows={d.grid_rows} values, got {len(values)}"
+                )
+        if d.grid_rows < 1 or d.grid_cols < 1:
+            raise ConfigError("detect.grid_rows and grid_cols must be at least 1")
+        if t.tracker not in ("mosse", "opencv-mosse"):
+            raise ConfigError(f"track.tracker must be 'mosse' or 'opencv-mosse', not {t.tracker!r}")
+        if t.fallback not in ("medianflow", "none"):
+            raise ConfigError(f"track.fallback must be 'medianflow' or 'none', not {t.fallback!r}")
+        if t.patch_size < 8:
+            raise ConfigError("track.patch_size must be at least 8 px")
+        if m.interval < 1:
+            raise ConfigError("motion.interval must be at least 1")
+        if t.history <= m.interval:
+            raise ConfigError(
+                f"track.history ({t.history}) must exceed motion.interval ({m.interval})"
+            )
+        if m.estimator not in ("lmeds", "ransac", "magsac"):
+            raise ConfigError(f"motion.estimator must be lmeds, ransac or magsac, not {m.estimator!r}")
+        if m.selection not in ("heuristic", "cheirality"):
+            raise ConfigError(f"motion.selection must be heuristic or cheirality, not {m.selection!r}")
+        if self.input.process_width < 64:
+            raise ConfigError("input.process_width must be at least 64 px")
+        return self
+
+
+PRESETS: dict[str, dict[str, dict[str, Any]]] = {
+    "paper": {},
+}
+
+
+def _from_dict(cls: type, data: dict[str, Any], where: str) -> Any:
+    if not isinstance(data, dict):
+        raise ConfigError(f"[{where}] must be a table")
+    hints = typing.get_type_hints(cls)
+    known = {f.name: f for f in dataclasses.fields(cls)}
+    kwargs = {}
+    for key, value in data.items():
+        if key not in known:
+            raise ConfigError(f"unknown setting {where + '.' if where else ''}{key}")
+        hint = hints[key]
+        name = f"{where}.{key}" if where else key
+        if dataclasses.is_dataclass(hint):
+            kwargs[key] = _from_dict(hint, value, name)
+        else:
+            kwargs[key] = _coerce(value, hint, name)
+    return cls(**kwargs)
+
+
+def _coerce(value: Any, hint: Any, name: str) -> Any:
+    origin = typing.get_origin(hint)
+    if origin is list:
+        (item,) = typing.get_args(hint)
+        if not isinstance(value, list):
+            value = [value]
+        return [_coerce(v, item, name) for v in value]
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{name} must be true or false, not {value!r}")
+        return value
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{name} must be an integer, not {value!r}")
+        return value
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{name} must be a number, not {value!r}")
+        return float(value)
+    if hint is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{name} must be a string, not {value!r}")
+        return value
+    if typing.get_origin(hint) is typing.Union:  # Optional[...]
+        if value is None:
+            return None
+        return _coerce(value, next(a for a in typing.get_args(hint) if a is not type(None)), name)
+    return value
+
+
+def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for key, value in over.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def load_config(path: str | Path | None = None, preset: str = "paper") -> Config:
+    """The preset's configuration, overridden by the TOML file at `path` if given."""
+    if preset not in PRESETS:
+        raise ConfigError(f"unknown preset {preset!r} (known: {', '.join(PRESETS)})")
+    data: dict[str, Any] = PRESETS[preset]
+    if path is not None:
+        p = Path(path)
+        if not p.is_file():
+            raise ConfigError(f"config file {p} not found")
+        try:
+            file_data = tomllib.loads(p.read_text(encoding="utf-8"))
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+            raise ConfigError(f"config file {p} is not valid TOML: {exc}") from exc
+        data = _merge(data, file_data)
+    return _from_dict(Config, data, "").validate()
+
+
+def config_to_dict(cfg: Config) -> dict[str, Any]:
+    """The configuration as nested plain dicts (for summary.json)."""
+    return dataclasses.asdict(cfg)
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if v is None:
+        return '""'
+    return repr(v)
+
+
+def config_to_toml(cfg: Config) -> str:
+    """The configuration as a TOML document that `load_config` reads back unchanged."""
+    lines: list[str] = []
+
+    def emit(obj: Any, prefix: str) -> None:
+        scalars = [f for f in dataclasses.fields(obj) if not dataclasses.is_dataclass(getattr(obj, f.name))]
+        tables = [f for f in dataclasses.fields(obj) if dataclasses.is_dataclass(getattr(obj, f.name))]
+        if prefix and scalars:
+            lines.append(f"[{prefix}]")
+        for f in scalars:
+            lines.append(f"{f.name} = {_toml_value(getattr(obj, f.name))}")
+        if prefix and scalars:
+            lines.append("")
+        for f in tables:
+            emit(getattr(obj, f.name), f"{prefix}.{f.name}" if prefix else f.name)
+
+    emit(cfg, "")
+    return "\n".join(lines).rstrip() + "\n"

@@ -1,0 +1,1 @@
+"""Visual speedometry: forward speed from road points tracked under a flat-ground model."""

@@ -1,0 +1,1 @@
+"""Trajectories: pose math, pose integration, file formats."""
