@@ -39,7 +39,7 @@ class DetectConfig:
     grid_cols: int = 2
     # One value per grid row, top to bottom (a single value applies to all rows).
     fast_threshold: list[int] = field(default_factory=lambda: [30, 15])
-    cell_target: list[int] = field(default_factory=lambda: [30, 70])
+    cell_target: list[int] = field(default_factory=lambda: [60, 140])
     refill_ratio: float = 0.7  # refill a cell when it holds fewer than ratio * target
     min_distance: float = 10.0  # px between a new corner and any live feature
     max_features: int = 200
@@ -111,9 +111,9 @@ class Config:
                 f"track.history ({t.history}) must exceed motion.interval ({m.interval})"
             )
         if m.estimator not in ("lmeds", "ransac", "magsac"):
-            raise ConfigError(f"motion.estimator must be lmeds, ransac or magsac, not {m.estimator!r}")
+            raise ConfigError(f"motion.estimator: lmeds, ransac or magsac, not {m.estimator!r}")
         if m.selection not in ("heuristic", "cheirality"):
-            raise ConfigError(f"motion.selection must be heuristic or cheirality, not {m.selection!r}")
+            raise ConfigError(f"motion.selection: heuristic or cheirality, not {m.selection!r}")
         if self.input.process_width < 64:
             raise ConfigError("input.process_width must be at least 64 px")
         return self
@@ -221,8 +221,9 @@ def config_to_toml(cfg: Config) -> str:
     lines: list[str] = []
 
     def emit(obj: Any, prefix: str) -> None:
-        scalars = [f for f in dataclasses.fields(obj) if not dataclasses.is_dataclass(getattr(obj, f.name))]
-        tables = [f for f in dataclasses.fields(obj) if dataclasses.is_dataclass(getattr(obj, f.name))]
+        fields = dataclasses.fields(obj)
+        scalars = [f for f in fields if not dataclasses.is_dataclass(getattr(obj, f.name))]
+        tables = [f for f in fields if dataclasses.is_dataclass(getattr(obj, f.name))]
         if prefix and scalars:
             lines.append(f"[{prefix}]")
         for f in scalars:

@@ -17,7 +17,7 @@ def prepare_output_dir(path: str | os.PathLike, overwrite: bool = False) -> Path
     if out.exists() and not out.is_dir():
         raise OutputError(f"output path {out} exists and is not a folder")
     if out.is_dir() and any(out.iterdir()) and not overwrite:
-        raise OutputError(f"output folder {out} is not empty (use --overwrite to replace its files)")
+        raise OutputError(f"output folder {out} is not empty (--overwrite replaces its files)")
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:

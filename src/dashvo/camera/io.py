@@ -53,7 +53,7 @@ def read_kitti_calib(path: str | Path, image_size: tuple[int, int] | None,
         try:
             mats[key.strip()] = np.array([float(v) for v in vals.split()])
         except ValueError as exc:
-            raise CameraError(f"{p}: line {key.strip()!r} has a value that is not a number") from exc
+            raise CameraError(f"{p}: line {key.strip()!r} has a non-number value") from exc
     if camera not in mats:
         raise CameraError(f"{p}: no {camera} projection matrix")
     if mats[camera].size != 12:

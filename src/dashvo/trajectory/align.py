@@ -38,7 +38,7 @@ def umeyama(source: np.ndarray, target: np.ndarray, with_scale: bool = True,
     x = np.asarray(source, dtype=np.float64)
     y = np.asarray(target, dtype=np.float64)
     if x.shape != y.shape or x.ndim != 2:
-        raise DashvoError(f"alignment needs two (N, D) arrays of one shape, got {x.shape}, {y.shape}")
+        raise DashvoError(f"alignment needs two (N, D) arrays of one shape: {x.shape}, {y.shape}")
     n, d = x.shape
     if n < 2:
         raise DashvoError("alignment needs at least two corresponding points")

@@ -1,0 +1,1 @@
+"""Feature detection (grid FAST) and per-feature correlation-filter tracking."""

@@ -1,0 +1,138 @@
+"""A bank of MOSSE correlation filters (Bolme et al., CVPR 2010), one per feature, run in batch.
+
+Why not `cv2.legacy.TrackerMOSSE`: it cannot be told where to look (no prediction, so 10 Hz
+footage with tens of pixels of motion loses it), it reports integer-pixel positions, gives no
+confidence (PSR), and 200 separate Python calls per frame cost more than the whole batch here.
+The maths is the same: the filter H* = A / B with A = G . conj(F), B = F . conj(F), learnt with a
+running average, and a track is lost when the peak-to-sidelobe ratio of the response is low.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+_EPS = 1e-5
+
+
+def cosine_window(size: int) -> np.ndarray:
+    """(size, size) float32 Hann window that tapers patch borders before the FFT."""
+    w = np.hanning(size).astype(np.float32)
+    return np.outer(w, w)
+
+
+def gaussian_target(size: int, sigma: float) -> np.ndarray:
+    """FFT of the desired response: a Gaussian peak at the patch centre. (size, size) complex."""
+    r = np.arange(size, dtype=np.float32) - size // 2
+    g = np.exp(-(r[:, None] ** 2 + r[None, :] ** 2) / (2 * sigma * sigma))
+    return np.fft.fft2(g).astype(np.complex64)
+
+
+def extract_patches(image: np.ndarray, centres: np.ndarray, size: int) -> np.ndarray:
+    """(N, size, size) float32 patches centred on `centres` (N, 2) (x, y), bilinear, one remap."""
+    n = len(centres)
+    if n == 0:
+        return np.empty((0, size, size), np.float32)
+    off = np.arange(size, dtype=np.float32) - size // 2
+    mx = centres[:, 0, None, None].astype(np.float32) + off[None, None, :]
+    my = centres[:, 1, None, None].astype(np.float32) + off[None, :, None]
+    mx = np.broadcast_to(mx, (n, size, size)).reshape(n * size, size)
+    my = np.broadcast_to(my, (n, size, size)).reshape(n * size, size)
+    out = cv2.remap(image, np.ascontiguousarray(mx), np.ascontiguousarray(my), cv2.INTER_LINEAR,
+                    borderMode=cv2.BORDER_REFLECT)
+    return out.reshape(n, size, size).astype(np.float32)
+
+
+def preprocess(patches: np.ndarray, window: np.ndarray) -> np.ndarray:
+    """Log, zero mean / unit variance per patch, cosine window (Bolme's preprocessing)."""
+    p = np.log1p(patches)
+    p -= p.mean(axis=(1, 2), keepdims=True)
+    p /= p.std(axis=(1, 2), keepdims=True) + _EPS
+    return p * window
+
+
+class MosseBank:
+    """MOSSE filters for a variable set of features, stored in slots.
+
+    `init(slots, image, centres)` learns new filters; `track(slots, image, centres)` correlates
+    each slot's filter with the patch at its (predicted) centre and returns the peak shift and
+    PSR; `update(slots, image, centres)` blends in the appearance at the new positions.
+    """
+
+    def __init__(self, capacity: int, size: int = 32, learning_rate: float = 0.125,
+                 sigma: float = 2.0, reg: float = 0.01):
+        self.size = size
+        self.rate = learning_rate
+        self.reg = reg
+        self.window = cosine_window(size)
+        self.G = gaussian_target(size, sigma)
+        self.A = np.zeros((capacity, size, size), np.complex64)
+        self.B = np.zeros((capacity, size, size), np.float32)
+
+    def _spectra(self, image: np.ndarray, centres: np.ndarray) -> np.ndarray:
+        return np.fft.fft2(preprocess(extract_patches(image, centres, self.size), self.window))
+
+    def init(self, slots: np.ndarray, image: np.ndarray, centres: np.ndarray) -> None:
+        """Learn fresh filters for `slots` from the patches at `centres` (N, 2)."""
+        if len(slots) == 0:
+            return
+        F = self._spectra(image, centres)
+        energy = (F.real**2 + F.imag**2).astype(np.float32)
+        self.A[slots] = self.G[None] * np.conj(F)
+        # Regularise with a fraction of the mean energy so a single training patch gives a
+        # smooth filter rather than an inverse filter.
+        self.B[slots] = energy + self.reg * energy.mean(axis=(1, 2), keepdims=True)
+
+    def track(self, slots: np.ndarray, image: np.ndarray, centres: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray]:
+        """Shift (N, 2) from `centres` to the response peak (sub-pixel) and PSR (N,)."""
+        n = len(slots)
+        if n == 0:
+            return np.empty((0, 2), np.float32), np.empty(0, np.float32)
+        F = self._spectra(image, centres)
+        resp = np.fft.ifft2(F * (self.A[slots] / self.B[slots])).real.astype(np.float32)
+        s = self.size
+        flat = resp.reshape(n, -1)
+        idx = flat.argmax(axis=1)
+        py, px = np.divmod(idx, s)
+        peak = flat[np.arange(n), idx]
+        rows = np.arange(n)
+
+        def parabola(prev: np.ndarray, mid: np.ndarray, nxt: np.ndarray) -> np.ndarray:
+            den = prev - 2 * mid + nxt
+            return np.where(np.abs(den) > 1e-9, 0.5 * (prev - nxt) / np.where(den == 0, 1, den), 0)
+
+        dx = parabola(resp[rows, py, (px - 1) % s], peak, resp[rows, py, (px + 1) % s])
+        dy = parabola(resp[rows, (py - 1) % s, px], peak, resp[rows, (py + 1) % s, px])
+        dx = np.clip(dx, -0.5, 0.5)
+        dy = np.clip(dy, -0.5, 0.5)
+        shift = np.stack([px + dx - s // 2, py + dy - s // 2], axis=1).astype(np.float32)
+        psr = self._psr(resp, py, px, peak)
+        return shift, psr
+
+    @staticmethod
+    def _psr(resp: np.ndarray, py: np.ndarray, px: np.ndarray, peak: np.ndarray) -> np.ndarray:
+        """Peak-to-sidelobe ratio with an 11x11 exclusion window around the peak."""
+        n, s, _ = resp.shape
+        half = 5
+        r = np.arange(-half, half + 1)
+        wy = (py[:, None] + r[None]) % s
+        wx = (px[:, None] + r[None]) % s
+        win = resp[np.arange(n)[:, None, None], wy[:, :, None], wx[:, None, :]]
+        total = resp.sum(axis=(1, 2)) - win.sum(axis=(1, 2))
+        total2 = (resp**2).sum(axis=(1, 2)) - (win**2).sum(axis=(1, 2))
+        m = s * s - win.shape[1] * win.shape[2]
+        mean = total / m
+        std = np.sqrt(np.maximum(total2 / m - mean**2, 1e-12))
+        return ((peak - mean) / std).astype(np.float32)
+
+    def update(self, slots: np.ndarray, image: np.ndarray, centres: np.ndarray) -> None:
+        """Running-average update of the filters with the appearance at `centres`."""
+        if len(slots) == 0 or self.rate <= 0:
+            return
+        F = self._spectra(image, centres)
+        energy = (F.real**2 + F.imag**2).astype(np.float32)
+        r = self.rate
+        self.A[slots] = (1 - r) * self.A[slots] + r * (self.G[None] * np.conj(F))
+        self.B[slots] = (1 - r) * self.B[slots] + r * (
+            energy + self.reg * energy.mean(axis=(1, 2), keepdims=True))

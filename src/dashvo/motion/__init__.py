@@ -1,0 +1,1 @@
+"""Relative camera motion from the essential matrix, chosen by driving heuristics."""

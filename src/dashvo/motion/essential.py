@@ -1,0 +1,93 @@
+"""Relative motion between two views from tracked point pairs (METHOD.md stage 5).
+
+OpenCV's convention: x1^T E x0 = 0 for points x0 in view 0 and x1 in view 1, with
+X1 = R X0 + t. The camera's own motion, view 1 in view 0's frame, is R_rel = R^T and
+c = -R^T t (unit length): that is what `MotionEstimate` returns.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from dashvo.config import MotionConfig
+from dashvo.trajectory.poses import rotation_angle_deg
+
+_METHODS = {"lmeds": cv2.LMEDS, "ransac": cv2.RANSAC, "magsac": cv2.USAC_MAGSAC}
+
+
+@dataclass
+class MotionEstimate:
+    """Camera motion from view 0 to view 1: rotation R (3, 3) (view 1 -> view 0 frame) and unit
+    direction `direction` (3,) of the camera centre's move in view 0's frame (zero when held).
+
+    status: "ok", "still" (too little parallax), "sideways" (translation zeroed),
+    "few" (too few points), "failed" (no essential matrix), "rejected" (implausible rotation).
+    """
+
+    R: np.ndarray
+    direction: np.ndarray
+    status: str
+    n_points: int = 0
+    inlier_ratio: float | None = None
+
+    @property
+    def moved(self) -> bool:
+        return self.status in ("ok", "sideways")
+
+
+def hold(status: str, n: int = 0, ratio: float | None = None) -> MotionEstimate:
+    """No motion: the pose holds."""
+    return MotionEstimate(np.eye(3), np.zeros(3), status, n, ratio)
+
+
+def choose_heuristic(R1: np.ndarray, R2: np.ndarray, t: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """The paper's choice among decomposeEssentialMat's four (R, ±t) candidates: the smaller
+    rotation, then the translation that moves the camera forward (+z)."""
+    R = R1 if rotation_angle_deg(R1) <= rotation_angle_deg(R2) else R2
+    c = -R.T @ t.ravel()
+    if c[2] < 0:
+        c = -c
+    return R, c
+
+
+def estimate_motion(pts0: np.ndarray, pts1: np.ndarray, K: np.ndarray, cfg: MotionConfig
+                    ) -> MotionEstimate:
+    """Motion between views from (N, 2) pixel positions of the same features (undistorted)."""
+    n = len(pts0)
+    if n < max(cfg.min_features, 5):
+        return hold("few", n)
+    p0 = np.ascontiguousarray(pts0, dtype=np.float64).reshape(-1, 2)
+    p1 = np.ascontiguousarray(pts1, dtype=np.float64).reshape(-1, 2)
+    if np.median(np.linalg.norm(p1 - p0, axis=1)) < cfg.min_parallax:
+        return hold("still", n)
+    method = _METHODS[cfg.estimator]
+    E, mask = cv2.findEssentialMat(p0, p1, K, method=method, prob=cfg.confidence,
+                                   threshold=cfg.ransac_threshold)
+    if E is None or E.shape[0] < 3:
+        return hold("failed", n)
+    E = E[:3]
+    inl = mask.ravel().astype(bool) if mask is not None else np.ones(n, bool)
+    ratio = float(inl.mean())
+    if cfg.selection == "cheirality":
+        _, R, t, _ = cv2.recoverPose(E, p0[inl], p1[inl], K)
+        c = -R.T @ t.ravel()
+    else:
+        R1, R2, t = cv2.decomposeEssentialMat(E)
+        R, c = choose_heuristic(R1, R2, t)
+        if cfg.allow_reverse:
+            # The heuristic cannot tell reversing from driving forward: cheirality decides.
+            _, Rc, tc, _ = cv2.recoverPose(E, p0[inl], p1[inl], K)
+            if (-Rc.T @ tc.ravel())[2] < 0:
+                c = -c
+    if rotation_angle_deg(R) > cfg.max_rotation_deg:
+        return hold("rejected", n, ratio)
+    c = c / (np.linalg.norm(c) + 1e-12)
+    status = "ok"
+    if abs(c[0]) > cfg.sideways_ratio * abs(c[2]):
+        c = np.zeros(3)
+        status = "sideways"
+    return MotionEstimate(R.T.copy(), c, status, n, ratio)

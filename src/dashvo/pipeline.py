@@ -1,0 +1,153 @@
+"""The front object that users drive frame by frame: wires the stages, holds no algorithm.
+
+    vo = VisualOdometry(camera, config)
+    for frame in source:
+        vo.process(frame)
+    records = vo.finish()
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from dashvo.camera.model import CameraModel
+from dashvo.config import Config
+from dashvo.features.track import FeatureTracker, TrackStats
+from dashvo.input.frames import Frame
+from dashvo.motion.essential import MotionEstimate, estimate_motion
+from dashvo.trajectory.integrate import PoseIntegrator, PoseRecord
+
+
+class SpeedSource(Protocol):
+    """Anything that gives a forward speed per frame (visual speedometry, GPS, ...)."""
+
+    def update(self, frame: Frame):  # -> object with a `.smoothed` float
+        ...
+
+
+@dataclass
+class FrameResult:
+    """What `process` returns for one frame. `pose` is the latest keyframe pose (4x4): frames
+    between keyframes get interpolated poses only in `finish()`."""
+
+    frame: int
+    time: float
+    pose: np.ndarray
+    stats: TrackStats
+    motion: MotionEstimate | None = None
+
+
+@dataclass
+class Gap:
+    """Frames over which tracking was lost and the pose held."""
+
+    start_frame: int
+    end_frame: int
+    start_time: float
+    end_time: float
+
+
+@dataclass
+class StageTimes:
+    """Seconds spent per stage (for the throughput benchmark and the summary)."""
+
+    track: float = 0.0
+    detect: float = 0.0
+    motion: float = 0.0
+    speed: float = 0.0
+    frames: int = 0
+    extra: dict = field(default_factory=dict)
+
+
+class VisualOdometry:
+    """Monocular VO: tracker per feature, essential matrix every n frames, pose chaining."""
+
+    def __init__(self, camera: CameraModel, config: Config, speed: SpeedSource | None = None):
+        self.camera = camera
+        self.cfg = config
+        self.speed = speed
+        self.tracker = FeatureTracker(camera.width, camera.height, config.detect, config.track)
+        self.integrator = PoseIntegrator()
+        self.times = StageTimes()
+        self.gaps: list[Gap] = []
+        self.motion_counts: dict[str, int] = {}
+        self._lost_since: PoseRecord | None = None
+        self._window_distance = 0.0
+        self._last_time: float | None = None
+        self._frames_in_window = 0
+        self.max_live = 0
+
+    def process(self, frame: Frame) -> FrameResult:
+        """Run all stages on the next frame (frames must come in order)."""
+        t0 = time.perf_counter()
+        stats = self.tracker.process(frame.image, frame.index)
+        t1 = time.perf_counter()
+        self.times.detect += stats.detect_seconds
+        self.times.track += t1 - t0 - stats.detect_seconds
+        self.max_live = max(self.max_live, stats.live)
+        speed = 1.0
+        if self.speed is not None:
+            ts = time.perf_counter()
+            speed = float(self.speed.update(frame).smoothed)
+            self.times.speed += time.perf_counter() - ts
+        dt = 0.0 if self._last_time is None else frame.time - self._last_time
+        self._last_time = frame.time
+        self._window_distance += speed * dt
+        rec = PoseRecord(frame.index, frame.time, np.eye(4), tracked=stats.live, speed=speed)
+        self.integrator.add_frame(rec)
+        if frame.index > 0 or self._frames_in_window:
+            self._frames_in_window += 1
+        motion = None
+        if self._frames_in_window >= self.cfg.motion.interval:
+            tm = time.perf_counter()
+            motion = self._keyframe(rec)
+            self.times.motion += time.perf_counter() - tm
+        self.times.frames += 1
+        return FrameResult(frame.index, frame.time, self.integrator.pose.copy(), stats, motion)
+
+    def _keyframe(self, rec: PoseRecord) -> MotionEstimate:
+        n = self._frames_in_window
+        _, p0, p1 = self.tracker.correspondences(n)
+        if self.camera.has_distortion:
+            p0, p1 = self.camera.undistort_points(p0), self.camera.undistort_points(p1)
+        m = estimate_motion(p0, p1, self.camera.K, self.cfg.motion)
+        self.motion_counts[m.status] = self.motion_counts.get(m.status, 0) + 1
+        rec.inlier_ratio = m.inlier_ratio
+        if m.moved:
+            self.integrator.add_motion(m.R, m.direction, self._window_distance)
+            self._end_gap(rec)
+        else:
+            self.integrator.hold()
+            if m.status in ("few", "failed", "rejected"):
+                rec.state = "lost"
+                if self._lost_since is None:
+                    self._lost_since = rec
+            else:
+                rec.state = m.status
+                self._end_gap(rec)
+        self._window_distance = 0.0
+        self._frames_in_window = 0
+        return m
+
+    def _end_gap(self, rec: PoseRecord) -> None:
+        if self._lost_since is not None:
+            s = self._lost_since
+            self.gaps.append(Gap(s.frame, rec.frame, s.time, rec.time))
+            self._lost_since = None
+
+    def finish(self) -> list[PoseRecord]:
+        """Poses for every frame processed, in order. A last, shorter window is closed with
+        its own estimate so that the final frames do not hold a stale pose."""
+        if self._frames_in_window > 0 and self.integrator._pending:
+            self._keyframe(self.integrator._pending[-1])
+        if self._lost_since is not None:
+            last = self.integrator._pending[-1] if self.integrator._pending else (
+                self.integrator.records[-1])
+            self.gaps.append(Gap(self._lost_since.frame, last.frame, self._lost_since.time,
+                                 last.time))
+            self._lost_since = None
+        return self.integrator.finish()
