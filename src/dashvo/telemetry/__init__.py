@@ -1,0 +1,2 @@
+"""GoPro GPMF telemetry: reader (klv, streams, source), GPS track (gps, gpx), verification of a
+VO path against GPS and gyro (verify), and its plot/files (plots)."""

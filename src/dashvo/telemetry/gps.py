@@ -1,0 +1,162 @@
+"""GPS track from telemetry, quality filtering, and geodetic <-> local ENU conversion (WGS84).
+
+Pure functions on arrays: no files here (see dashvo.telemetry.gpx for reading/writing).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from dashvo.errors import FormatError
+from dashvo.telemetry.streams import Telemetry
+
+WGS84_A = 6378137.0
+WGS84_F = 1.0 / 298.257223563
+WGS84_E2 = WGS84_F * (2.0 - WGS84_F)
+GPS_EPOCH_2000 = 946684800.0  # 2000-01-01T00:00:00Z in seconds since 1970
+
+
+@dataclass
+class GpsTrack:
+    """A GPS track: per point (N,) arrays. `t` is s on the video clock (NaN where unknown),
+    `utc` s since 1970 (None if unknown), `dop` the dilution of precision (not x100)."""
+
+    t: np.ndarray
+    lat: np.ndarray
+    lon: np.ndarray
+    alt: np.ndarray
+    speed2d: np.ndarray | None = None
+    speed3d: np.ndarray | None = None
+    utc: np.ndarray | None = None
+    fix: np.ndarray | None = None
+    dop: np.ndarray | None = None
+    source: str = ""
+    # counts of points dropped by filtering: empty, no_fix, poor_dop; and kept, total
+    stats: dict = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.lat)
+
+    def subset(self, mask: np.ndarray) -> GpsTrack:
+        """The points where `mask` (N,) bool is set."""
+        def sel(a):
+            return None if a is None else np.asarray(a)[mask]
+        return GpsTrack(self.t[mask], self.lat[mask], self.lon[mask], self.alt[mask],
+                        sel(self.speed2d), sel(self.speed3d), sel(self.utc), sel(self.fix),
+                        sel(self.dop), self.source, dict(self.stats))
+
+
+def track_from_telemetry(tel: Telemetry, min_fix: int = 3,
+                         max_dop: float | None = 5.0) -> GpsTrack:
+    """The GPS track of a GPMF recording: GPS9 when present (HERO11+), else GPS5.
+
+    Never both: on HERO11 GPS5 repeats GPS9's positions, so mixing them would duplicate
+    points. Points at (0, 0, 0) are always dropped; points with a fix below `min_fix` or a
+    DOP above `max_dop` are dropped and counted in `stats`. Raises FormatError without any
+    GPS stream.
+    """
+    s9, s5 = tel.streams.get("GPS9"), tel.streams.get("GPS5")
+    if s9 is not None and s9.values is not None and len(s9.values) and s9.values.shape[1] >= 9:
+        v = s9.values
+        utc = GPS_EPOCH_2000 + v[:, 5] * 86400.0 + v[:, 6]
+        tr = GpsTrack(s9.times.copy(), v[:, 0].copy(), v[:, 1].copy(), v[:, 2].copy(),
+                      v[:, 3].copy(), v[:, 4].copy(), utc, v[:, 8].copy(), v[:, 7].copy(),
+                      "GPS9")
+    elif s5 is not None and s5.values is not None and len(s5.values):
+        v = s5.values
+        utc = None
+        if "GPSU" in s5.extra:
+            # GPSU stamps the payload's first GPS5 sample; later ones follow at the stream rate
+            first = np.searchsorted(s5.extra["payload"], s5.extra["payload"], side="left")
+            utc = s5.extra["GPSU"] + (s5.times - s5.times[first])
+        fix = s5.extra.get("GPSF")
+        dop = s5.extra["GPSP"] / 100.0 if "GPSP" in s5.extra else None
+        tr = GpsTrack(s5.times.copy(), v[:, 0].copy(), v[:, 1].copy(), v[:, 2].copy(),
+                      v[:, 3].copy(), v[:, 4].copy(), utc, fix, dop, "GPS5")
+    else:
+        raise FormatError(f"{tel.source or 'telemetry'} has no GPS stream (GPS5 or GPS9)")
+    return filter_track(tr, min_fix, max_dop)
+
+
+def filter_track(tr: GpsTrack, min_fix: int = 3, max_dop: float | None = 5.0) -> GpsTrack:
+    """Drop empty points always, and points below `min_fix` / above `max_dop`; count them."""
+    n = len(tr)
+    empty = (tr.lat == 0) & (tr.lon == 0) & (tr.alt == 0)
+    bad = ~np.isfinite(tr.lat) | ~np.isfinite(tr.lon)
+    keep = ~(empty | bad)
+    no_fix = np.zeros(n, bool)
+    if tr.fix is not None and min_fix:
+        no_fix = keep & (np.nan_to_num(tr.fix, nan=0.0) < min_fix)
+        keep &= ~no_fix
+    poor = np.zeros(n, bool)
+    if tr.dop is not None and max_dop is not None:
+        poor = keep & (np.nan_to_num(tr.dop, nan=np.inf) > max_dop)
+        keep &= ~poor
+    out = tr.subset(keep)
+    out.stats = {"total": n, "kept": int(keep.sum()), "empty": int((empty | bad).sum()),
+                 "no_fix": int(no_fix.sum()), "poor_dop": int(poor.sum()),
+                 "min_fix": min_fix, "max_dop": max_dop}
+    return out
+
+
+def geodetic_to_ecef(lat, lon, alt) -> np.ndarray:
+    """WGS84 latitude, longitude (deg), ellipsoidal height (m) -> ECEF (N, 3) m."""
+    la, lo = np.radians(np.asarray(lat, float)), np.radians(np.asarray(lon, float))
+    h = np.asarray(alt, float)
+    n = WGS84_A / np.sqrt(1.0 - WGS84_E2 * np.sin(la) ** 2)
+    x = (n + h) * np.cos(la) * np.cos(lo)
+    y = (n + h) * np.cos(la) * np.sin(lo)
+    z = (n * (1.0 - WGS84_E2) + h) * np.sin(la)
+    return np.stack([x, y, z], axis=-1)
+
+
+def ecef_to_geodetic(xyz: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """ECEF (N, 3) m -> (lat deg, lon deg, height m), iterating the latitude (mm accurate)."""
+    xyz = np.atleast_2d(np.asarray(xyz, float))
+    x, y, z = xyz[:, 0], xyz[:, 1], xyz[:, 2]
+    lon = np.arctan2(y, x)
+    p = np.hypot(x, y)
+    lat = np.arctan2(z, p * (1.0 - WGS84_E2))
+    for _ in range(6):
+        n = WGS84_A / np.sqrt(1.0 - WGS84_E2 * np.sin(lat) ** 2)
+        h = p / np.cos(lat) - n
+        lat = np.arctan2(z, p * (1.0 - WGS84_E2 * n / (n + h)))
+    n = WGS84_A / np.sqrt(1.0 - WGS84_E2 * np.sin(lat) ** 2)
+    h = p / np.cos(lat) - n
+    return np.degrees(lat), np.degrees(lon), h
+
+
+def _enu_rotation(lat0: float, lon0: float) -> np.ndarray:
+    la, lo = np.radians(lat0), np.radians(lon0)
+    sl, cl, so, co = np.sin(la), np.cos(la), np.sin(lo), np.cos(lo)
+    return np.array([[-so, co, 0.0],
+                     [-sl * co, -sl * so, cl],
+                     [cl * co, cl * so, sl]])
+
+
+def geodetic_to_enu(lat, lon, alt, lat0: float, lon0: float, alt0: float) -> np.ndarray:
+    """Points (deg, deg, m) -> local east, north, up (N, 3) m around (lat0, lon0, alt0)."""
+    d = geodetic_to_ecef(lat, lon, alt) - geodetic_to_ecef(lat0, lon0, alt0)
+    return np.atleast_2d(d) @ _enu_rotation(lat0, lon0).T
+
+
+def enu_to_geodetic(enu: np.ndarray, lat0: float, lon0: float, alt0: float):
+    """Local ENU (N, 3) m around (lat0, lon0, alt0) -> (lat deg, lon deg, height m) arrays."""
+    enu = np.atleast_2d(np.asarray(enu, float))
+    xyz = geodetic_to_ecef(lat0, lon0, alt0) + enu @ _enu_rotation(lat0, lon0)
+    return ecef_to_geodetic(xyz)
+
+
+def track_enu(tr: GpsTrack) -> np.ndarray:
+    """The track in ENU (N, 3) m around its first point."""
+    if len(tr) == 0:
+        return np.zeros((0, 3))
+    return geodetic_to_enu(tr.lat, tr.lon, tr.alt, tr.lat[0], tr.lon[0], tr.alt[0])
+
+
+def path_length(points: np.ndarray) -> float:
+    """Sum of segment lengths of a (N, D) polyline."""
+    p = np.asarray(points, float)
+    return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) if len(p) > 1 else 0.0
