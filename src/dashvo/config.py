@@ -66,10 +66,12 @@ class TrackConfig:
 class MotionConfig:
     """Relative motion from the essential matrix every `interval` frames."""
 
-    interval: int = 3  # n: frames between essential-matrix estimates
+    interval: int = 0  # n: frames between essential-matrix estimates; 0 = from interval_s
+    interval_s: float = 0.15  # with interval = 0: n = round(fps * interval_s), at least 1
     estimator: str = "lmeds"  # "lmeds" (paper), "ransac", "magsac"
     ransac_threshold: float = 1.0  # px, for ransac / magsac
     confidence: float = 0.999
+    refine: bool = True  # least-squares refinement of (R, t) on the inliers (not in the paper)
     selection: str = "heuristic"  # "heuristic" (paper) or "cheirality" (recoverPose)
     min_features: int = 12  # fewer features alive over the window: the pose holds
     min_parallax: float = 0.5  # px median displacement below which the camera is still
@@ -104,9 +106,9 @@ class Config:
             raise ConfigError(f"track.fallback must be 'medianflow' or 'none', not {t.fallback!r}")
         if t.patch_size < 8:
             raise ConfigError("track.patch_size must be at least 8 px")
-        if m.interval < 1:
-            raise ConfigError("motion.interval must be at least 1")
-        if t.history <= m.interval:
+        if m.interval < 0 or (m.interval == 0 and m.interval_s <= 0):
+            raise ConfigError("motion.interval must be >= 1, or 0 with interval_s > 0")
+        if t.history <= max(m.interval, 1):
             raise ConfigError(
                 f"track.history ({t.history}) must exceed motion.interval ({m.interval})"
             )
@@ -117,6 +119,14 @@ class Config:
         if self.input.process_width < 64:
             raise ConfigError("input.process_width must be at least 64 px")
         return self
+
+    def motion_interval(self, fps: float | None) -> int:
+        """Frames between essential-matrix estimates for footage at `fps`."""
+        m = self.motion
+        if m.interval > 0:
+            return m.interval
+        n = max(1, int(round((fps or 30.0) * m.interval_s)))
+        return min(n, self.track.history - 1)
 
 
 PRESETS: dict[str, dict[str, dict[str, Any]]] = {

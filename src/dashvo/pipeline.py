@@ -66,9 +66,11 @@ class StageTimes:
 class VisualOdometry:
     """Monocular VO: tracker per feature, essential matrix every n frames, pose chaining."""
 
-    def __init__(self, camera: CameraModel, config: Config, speed: SpeedSource | None = None):
+    def __init__(self, camera: CameraModel, config: Config, speed: SpeedSource | None = None,
+                 fps: float | None = None):
         self.camera = camera
         self.cfg = config
+        self.interval = config.motion_interval(fps)
         self.speed = speed
         self.tracker = FeatureTracker(camera.width, camera.height, config.detect, config.track)
         self.integrator = PoseIntegrator()
@@ -102,7 +104,7 @@ class VisualOdometry:
         if frame.index > 0 or self._frames_in_window:
             self._frames_in_window += 1
         motion = None
-        if self._frames_in_window >= self.cfg.motion.interval:
+        if self._frames_in_window >= self.interval:
             tm = time.perf_counter()
             motion = self._keyframe(rec)
             self.times.motion += time.perf_counter() - tm

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+import scipy.fft as sfft  # several times faster than numpy.fft on float32 batches
 
 _EPS = 1e-5
 
@@ -22,10 +23,11 @@ def cosine_window(size: int) -> np.ndarray:
 
 
 def gaussian_target(size: int, sigma: float) -> np.ndarray:
-    """FFT of the desired response: a Gaussian peak at the patch centre. (size, size) complex."""
+    """Real FFT of the desired response, a Gaussian peak at the patch centre:
+    (size, size // 2 + 1) complex64."""
     r = np.arange(size, dtype=np.float32) - size // 2
-    g = np.exp(-(r[:, None] ** 2 + r[None, :] ** 2) / (2 * sigma * sigma))
-    return np.fft.fft2(g).astype(np.complex64)
+    g = np.exp(-(r[:, None] ** 2 + r[None, :] ** 2) / (2 * sigma * sigma)).astype(np.float32)
+    return sfft.rfft2(g).astype(np.complex64)
 
 
 def extract_patches(image: np.ndarray, centres: np.ndarray, size: int) -> np.ndarray:
@@ -66,11 +68,13 @@ class MosseBank:
         self.reg = reg
         self.window = cosine_window(size)
         self.G = gaussian_target(size, sigma)
-        self.A = np.zeros((capacity, size, size), np.complex64)
-        self.B = np.zeros((capacity, size, size), np.float32)
+        # Patches are real, so half spectra (rfft2) carry everything.
+        self.A = np.zeros((capacity, size, size // 2 + 1), np.complex64)
+        self.B = np.zeros((capacity, size, size // 2 + 1), np.float32)
 
     def _spectra(self, image: np.ndarray, centres: np.ndarray) -> np.ndarray:
-        return np.fft.fft2(preprocess(extract_patches(image, centres, self.size), self.window))
+        patches = preprocess(extract_patches(image, centres, self.size), self.window)
+        return sfft.rfft2(patches.astype(np.float32), workers=-1)
 
     def init(self, slots: np.ndarray, image: np.ndarray, centres: np.ndarray) -> None:
         """Learn fresh filters for `slots` from the patches at `centres` (N, 2)."""
@@ -90,8 +94,9 @@ class MosseBank:
         if n == 0:
             return np.empty((0, 2), np.float32), np.empty(0, np.float32)
         F = self._spectra(image, centres)
-        resp = np.fft.ifft2(F * (self.A[slots] / self.B[slots])).real.astype(np.float32)
         s = self.size
+        resp = sfft.irfft2(F * (self.A[slots] / self.B[slots]), s=(s, s), workers=-1)
+        resp = resp.astype(np.float32, copy=False)
         flat = resp.reshape(n, -1)
         idx = flat.argmax(axis=1)
         py, px = np.divmod(idx, s)

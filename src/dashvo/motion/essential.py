@@ -13,6 +13,7 @@ import cv2
 import numpy as np
 
 from dashvo.config import MotionConfig
+from dashvo.motion.refine import refine_pose
 from dashvo.trajectory.poses import rotation_angle_deg
 
 _METHODS = {"lmeds": cv2.LMEDS, "ransac": cv2.RANSAC, "magsac": cv2.USAC_MAGSAC}
@@ -74,10 +75,15 @@ def estimate_motion(pts0: np.ndarray, pts1: np.ndarray, K: np.ndarray, cfg: Moti
     ratio = float(inl.mean())
     if cfg.selection == "cheirality":
         _, R, t, _ = cv2.recoverPose(E, p0[inl], p1[inl], K)
-        c = -R.T @ t.ravel()
     else:
         R1, R2, t = cv2.decomposeEssentialMat(E)
         R, c = choose_heuristic(R1, R2, t)
+        t = -R @ c
+    if cfg.refine and inl.sum() >= 6:
+        R, t = refine_pose(R, t, p0[inl], p1[inl], K)
+    c = -R.T @ np.ravel(t)
+    if cfg.selection == "heuristic":
+        c = c if c[2] >= 0 else -c
         if cfg.allow_reverse:
             # The heuristic cannot tell reversing from driving forward: cheirality decides.
             _, Rc, tc, _ = cv2.recoverPose(E, p0[inl], p1[inl], K)

@@ -1,0 +1,52 @@
+"""Write a run's files: trajectories, CSV, plot and summary.json (each whole or not at all)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from dashvo.outputs import write_text_atomic
+from dashvo.report.plots import plot_trajectory
+from dashvo.runner import RunResult, summary_dict
+from dashvo.trajectory.writers import write_kitti, write_trajectory_csv, write_tum
+
+
+def write_json(path: str | Path, data: dict) -> Path:
+    return write_text_atomic(path, json.dumps(data, indent=2, default=_json_default) + "\n")
+
+
+def _json_default(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def write_run_outputs(result: RunResult, out: Path, extra_summary: dict | None = None
+                      ) -> dict[str, Path]:
+    """The trajectory files, the plot and summary.json in `out`; returns them by name."""
+    rec = result.records
+    times = [r.time for r in rec]
+    poses = [r.pose for r in rec]
+    files = {
+        "tum": write_tum(out / "trajectory.tum", times, poses),
+        "kitti": write_kitti(out / "trajectory.kitti", poses),
+        "csv": write_trajectory_csv(out / "trajectory.csv", [r.__dict__ for r in rec]),
+    }
+    lost = np.array([r.state == "lost" for r in rec])
+    name = Path(result.source.path).name
+    title = (f"{name}: {len(rec)} frames, path {result.path_length:.1f} {result.unit}"
+             + ("  (camera guessed)" if result.camera.is_guess else ""))
+    files["plot"] = plot_trajectory(out / "trajectory.png", result.positions, title,
+                                    unit=result.unit, lost=lost)
+    summary = summary_dict(result)
+    if extra_summary:
+        summary.update(extra_summary)
+    summary["outputs"] = {k: v.name for k, v in files.items()} | {"summary": "summary.json"}
+    files["summary"] = write_json(out / "summary.json", summary)
+    return files

@@ -1,0 +1,141 @@
+"""One `dashvo run`: open the input, resolve the camera, drive the pipeline, collect results.
+
+No printing here: progress is reported through a callback, results come back as a RunResult
+that `write_run_outputs` turns into files.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from dashvo.camera.io import read_camera
+from dashvo.camera.model import DEFAULT_HFOV_DEG, CameraModel
+from dashvo.config import Config, config_to_dict
+from dashvo.errors import TrackingError
+from dashvo.input.frames import FrameSource, open_source
+from dashvo.pipeline import Gap, SpeedSource, VisualOdometry
+from dashvo.trajectory.integrate import PoseRecord
+
+
+@dataclass
+class RunResult:
+    """Everything a run produced, before it is written."""
+
+    source: FrameSource
+    camera: CameraModel  # at processing size
+    config: Config
+    records: list[PoseRecord]
+    gaps: list[Gap]
+    motion_counts: dict[str, int]
+    stage_seconds: dict[str, float]
+    wall_seconds: float
+    max_live: int
+    interval: int = 1
+    warnings: list[str] = field(default_factory=list)
+    unit: str = "unit-free"
+
+    @property
+    def positions(self) -> np.ndarray:
+        return np.array([r.pose[:3, 3] for r in self.records])
+
+    @property
+    def times(self) -> np.ndarray:
+        return np.array([r.time for r in self.records])
+
+    @property
+    def path_length(self) -> float:
+        p = self.positions
+        return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) if len(p) > 1 else 0.0
+
+    @property
+    def processing_fps(self) -> float:
+        return len(self.records) / self.wall_seconds if self.wall_seconds > 0 else 0.0
+
+
+def resolve_camera(source: FrameSource, camera_file: str | Path | None,
+                   fov_deg: float | None) -> CameraModel:
+    """The camera at the source's stored size: a file, the sequence's own, or a FOV guess."""
+    if camera_file is not None:
+        cam = read_camera(camera_file, (source.width, source.height))
+        cam.check_frame_size(source.width, source.height)
+        return cam
+    if source.camera is not None and fov_deg is None:
+        return source.camera
+    return CameraModel.from_fov(source.width, source.height, fov_deg or DEFAULT_HFOV_DEG)
+
+
+def run_pipeline(input_path: str | Path, config: Config, camera_file: str | Path | None = None,
+                 fov_deg: float | None = None, fps: float | None = None,
+                 speed_factory: Callable[[CameraModel], SpeedSource] | None = None,
+                 progress: Callable[[int, int | None], None] | None = None) -> RunResult:
+    """Run the VO pipeline over a whole input, streaming its frames."""
+    source = open_source(input_path, config.input.process_width, fps)
+    camera = resolve_camera(source, camera_file, fov_deg)
+    cam = camera.scaled(source.out_width, source.out_height)
+    speed = speed_factory(cam) if speed_factory else None
+    vo = VisualOdometry(cam, config, speed, source.fps)
+    total = source.frame_count
+    limit = config.input.max_frames or None
+    if limit and total:
+        total = min(total, limit)
+    start = time.perf_counter()
+    n = 0
+    for frame in source:
+        if limit and n >= limit:
+            break
+        vo.process(frame)
+        n += 1
+        if progress:
+            progress(n, total)
+    wall = time.perf_counter() - start
+    if n < config.input.min_frames:
+        raise TrackingError(f"{input_path} has {n} frame{'s' if n != 1 else ''}; the pipeline "
+                            f"needs at least {config.input.min_frames}")
+    if vo.max_live == 0:
+        raise TrackingError(f"{input_path}: no feature found in any frame (blank or "
+                            "featureless footage)")
+    records = vo.finish()
+    warnings = []
+    if camera.is_guess:
+        warnings.append(f"no camera file: intrinsics are a {camera.source}; rotations and "
+                        "shape are approximate (give --camera)")
+    if not vo.motion_counts.get("ok"):
+        warnings.append("no motion could be estimated: the trajectory stays at the start")
+    t = vo.times
+    stage = {"track": t.track, "detect": t.detect, "motion": t.motion, "speed": t.speed}
+    return RunResult(source, cam, config, records, vo.gaps, dict(vo.motion_counts), stage, wall,
+                     vo.max_live, vo.interval, warnings)
+
+
+def summary_dict(result: RunResult) -> dict:
+    """The content of summary.json."""
+    rec = result.records
+    ratios = [r.inlier_ratio for r in rec if r.inlier_ratio is not None]
+    return {
+        "input": result.source.describe() | {
+            "time_source": getattr(result.source, "time_source", "container timestamps")},
+        "camera": result.camera.to_dict(),
+        "frames": len(rec),
+        "duration_s": round(rec[-1].time - rec[0].time, 6) if rec else 0.0,
+        "processing_fps": round(result.processing_fps, 2),
+        "wall_seconds": round(result.wall_seconds, 3),
+        "stage_seconds": {k: round(v, 3) for k, v in result.stage_seconds.items()},
+        "path_length": round(result.path_length, 4),
+        "unit": result.unit,
+        "motion_interval_frames": result.interval,
+        "motion_estimates": result.motion_counts,
+        "mean_inlier_ratio": round(float(np.mean(ratios)), 4) if ratios else None,
+        "max_live_features": result.max_live,
+        "tracking_gaps": [
+            {"start_frame": g.start_frame, "end_frame": g.end_frame,
+             "start_time": round(g.start_time, 3), "end_time": round(g.end_time, 3)}
+            for g in result.gaps
+        ],
+        "warnings": result.warnings,
+        "config": config_to_dict(result.config),
+    }
