@@ -40,7 +40,7 @@ META_KEYS = frozenset({
     "EMPT", "TICK", "TOCK", "GPSF", "GPSP", "GPSU", "GPSA", "VPTS", "TIMO", "DVID", "DVNM",
     "QUAN", "RMRK", "DISP",
 })
-STICKY = ("STNM", "SIUN", "UNIT", "SCAL", "TYPE", "ORIN", "MTRX", "GPSF", "GPSP")
+STICKY = ("STNM", "SIUN", "UNIT", "SCAL", "TYPE", "ORIN", "ORIO", "MTRX", "GPSF", "GPSP")
 
 
 @dataclass
@@ -79,8 +79,9 @@ class Stream:
     rate_hz: float | None = None
     # per-sample extras, e.g. GPS5: GPSF fix, GPSP dop x100, GPSU utc (s since 1970), k index
     extra: dict[str, np.ndarray] = field(default_factory=dict)
-    orin: str | None = None
-    mtrx: np.ndarray | None = None
+    orin: str | None = None  # axis order of `values` (ORIN, or ORIO once MTRX applied)
+    orio: str | None = None  # axis order after MTRX (GPMF ORIO), when MTRX was applied
+    mtrx: np.ndarray | None = None  # (3, 3) applied: values = raw @ mtrx.T
     empty_payloads: int = 0
 
 
@@ -172,7 +173,7 @@ def assemble(payloads: list[Payload], source: str = "", keys=DEFAULT_KEYS,
         units = meta.get("SIUN") or meta.get("UNIT") or []
         count = sum(c.repeat for c in chs)
         s = Stream(key, dev_name, meta.get("STNM", ""), list(units), count,
-                   orin=meta.get("ORIN"), mtrx=meta.get("MTRX"),
+                   orin=meta.get("ORIN"), orio=meta.get("ORIO"), mtrx=meta.get("MTRX"),
                    empty_payloads=sum(c.meta.get("EMPT", 0) for c in chs))
         streams[name] = s
         if keys != "all" and key not in keys:
@@ -308,6 +309,16 @@ def _decode(s: Stream, chs: list[_Chunk], bufs: list[bytes], payloads: list[Payl
     if len(widths) > 1:
         raise FormatError(f"samples change width across payloads ({sorted(widths)})")
     s.values = np.concatenate(parts) if parts else np.zeros((0, 0))
+    # MTRX (HERO6+, MAX) maps the sensor's axes (ORIN) to the camera body's (ORIO); applied
+    # here as gpmf-parser's GPMF_ScaledData does, so values are in ORIO order
+    m = s.mtrx
+    if m is not None and m.size == 9 and s.values.ndim == 2 and s.values.shape[1] == 3:
+        s.mtrx = m.reshape(3, 3)
+        s.values = s.values @ s.mtrx.T
+        if s.orio:
+            s.orin = s.orio
+    else:
+        s.mtrx = None
     n = np.array([c.repeat for c in chs])
     start = _start_counts(chs, n)
     k = np.concatenate([st + np.arange(m) for st, m in zip(start, n)]) if len(n) else np.zeros(0)

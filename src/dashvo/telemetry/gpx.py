@@ -1,0 +1,304 @@
+"""GPS track files: GPX 1.1 and CSV writers and readers, sensor CSVs, `load_gps_track`.
+
+Time conventions. Tracks read from a video or raw GPMF carry video-clock times `t` (s).
+GPX/CSV files written here keep them (GPX: `<extensions><dashvo:t>`, CSV: column `t_s`), so
+reading them back gives the same `t`. A GPX or CSV from elsewhere (a phone, a bike computer)
+has absolute UTC times only; `load_gps_track` then puts its first point at video t =
+`time_offset` (default 0: the recording started together with the video), or, given
+`video_start_utc`, at `utc - video_start_utc`.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+import xml.etree.ElementTree as ET
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+
+from dashvo.errors import FormatError, InputError
+from dashvo.outputs import write_text_atomic
+from dashvo.telemetry.gps import GpsTrack, filter_track
+from dashvo.telemetry.streams import Telemetry
+
+GPX_NS = "http://www.topografix.com/GPX/1/1"
+DASHVO_NS = "https://github.com/dashvo/dashvo/gpx-extensions/1"
+VIDEO_SUFFIXES = (".mp4", ".mov", ".360", ".lrv")
+GPMF_SUFFIXES = (".bin", ".raw", ".gpmf")
+
+
+def iso_utc(t: float) -> str:
+    """Seconds since 1970 -> 'YYYY-MM-DDTHH:MM:SS.ffffffZ'."""
+    return datetime.fromtimestamp(float(t), tz=timezone.utc).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
+
+
+def parse_time(s: str) -> float:
+    """ISO 8601 time (Z or offset; naive = UTC) -> seconds since 1970."""
+    s = s.strip()
+    try:
+        dt = datetime.fromisoformat(s.replace("Z", "+00:00").replace("z", "+00:00"))
+    except ValueError as exc:
+        raise FormatError(f"time {s!r} is not ISO 8601") from exc
+    if dt.tzinfo is None:
+        dt = dt.replace(tzinfo=timezone.utc)
+    return dt.timestamp()
+
+
+def gpx_text(track: GpsTrack, name: str = "dashvo track", creator: str = "dashvo") -> str:
+    """GPX 1.1 document of one track segment; times in UTC when known."""
+    out = io.StringIO()
+    out.write('<?xml version="1.0" encoding="UTF-8"?>\n')
+    out.write(f'<gpx version="1.1" creator="{_esc(creator)}" xmlns="{GPX_NS}" '
+              f'xmlns:dashvo="{DASHVO_NS}">\n')
+    if track.utc is not None and len(track):
+        out.write(f"  <metadata><time>{iso_utc(track.utc[0])}</time></metadata>\n")
+    out.write(f"  <trk>\n    <name>{_esc(name)}</name>\n    <trkseg>\n")
+    for i in range(len(track)):
+        out.write(f'      <trkpt lat="{track.lat[i]:.8f}" lon="{track.lon[i]:.8f}">')
+        if np.isfinite(track.alt[i]):
+            out.write(f"<ele>{track.alt[i]:.3f}</ele>")
+        if track.utc is not None and np.isfinite(track.utc[i]):
+            out.write(f"<time>{iso_utc(track.utc[i])}</time>")
+        ext = []
+        if np.isfinite(track.t[i]):
+            ext.append(f"<dashvo:t>{track.t[i]:.6f}</dashvo:t>")
+        if track.speed2d is not None and np.isfinite(track.speed2d[i]):
+            ext.append(f"<dashvo:speed>{track.speed2d[i]:.3f}</dashvo:speed>")
+        if ext:
+            out.write("<extensions>" + "".join(ext) + "</extensions>")
+        out.write("</trkpt>\n")
+    out.write("    </trkseg>\n  </trk>\n</gpx>\n")
+    return out.getvalue()
+
+
+def write_gpx(path: str | os.PathLike, track: GpsTrack, name: str = "dashvo track") -> Path:
+    """Write `track` as GPX 1.1 (atomic)."""
+    return write_text_atomic(path, gpx_text(track, name))
+
+
+CSV_COLUMNS = ["t_s", "utc", "lat", "lon", "alt_m", "speed2d_mps", "speed3d_mps", "fix", "dop"]
+
+
+def write_track_csv(path: str | os.PathLike, track: GpsTrack) -> Path:
+    """Write `track` as CSV: t_s (video clock), utc (ISO), lat, lon, alt_m, speeds, fix, dop."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(CSV_COLUMNS)
+
+    def col(a, i, fmt):
+        return "" if a is None or not np.isfinite(a[i]) else format(a[i], fmt)
+
+    for i in range(len(track)):
+        w.writerow([col(track.t, i, ".6f"),
+                    iso_utc(track.utc[i]) if track.utc is not None and np.isfinite(track.utc[i])
+                    else "",
+                    f"{track.lat[i]:.8f}", f"{track.lon[i]:.8f}", col(track.alt, i, ".3f"),
+                    col(track.speed2d, i, ".3f"), col(track.speed3d, i, ".3f"),
+                    col(track.fix, i, ".0f"), col(track.dop, i, ".2f")])
+    return write_text_atomic(path, buf.getvalue())
+
+
+def sensor_columns(stream) -> list[str]:
+    """Column names for a sensor stream: axis letters from ORIN (lowercase = inverted axis in
+    GPMF), w,x,y,z for quaternions, else the key and an index; unit appended."""
+    e = stream.values.shape[1]
+    unit = stream.units[0] if len(stream.units) == 1 and stream.units[0] else ""
+    if stream.orin and len(stream.orin) == e:
+        names = [f"{stream.key}_{c}" for c in stream.orin]
+    elif stream.key in ("CORI", "IORI") and e == 4:
+        names = [f"{stream.key}_{c}" for c in "wxyz"]
+    elif e == 3:
+        names = [f"{stream.key}_{i}" for i in range(3)]
+    else:
+        names = [f"{stream.key}_{i}" for i in range(e)]
+    if len(stream.units) == e and any(stream.units):
+        return [f"{n}_{u}" if u else n for n, u in zip(names, stream.units)]
+    return [f"{n}_{unit}" if unit else n for n in names]
+
+
+def write_sensor_csvs(out_dir: str | os.PathLike, tel: Telemetry, keys=("ACCL", "GYRO", "CORI"),
+                      overwrite: bool = False) -> list[Path]:
+    """One CSV per decoded stream in `keys` (that the file has): t_s then the values."""
+    from dashvo.outputs import refuse_existing
+
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{out} exists and is not a folder")
+    todo = [(k, tel.streams[k]) for k in keys
+            if k in tel.streams and tel.streams[k].values is not None
+            and len(tel.streams[k].values)]
+    paths = [refuse_existing(out / f"{k}.csv", overwrite) for k, _ in todo]
+    written = []
+    for (_, s), p in zip(todo, paths):
+        buf = io.StringIO()
+        buf.write(",".join(["t_s", *sensor_columns(s)]) + "\n")
+        data = np.column_stack([s.times, s.values])
+        np.savetxt(buf, data, fmt=["%.6f"] + ["%.9g"] * s.values.shape[1], delimiter=",")
+        written.append(write_text_atomic(p, buf.getvalue()))
+    return written
+
+
+def _esc(s: str) -> str:
+    return s.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;").replace('"', "&quot;")
+
+
+def read_gpx(path: str | os.PathLike) -> GpsTrack:
+    """Track points (trkpt, else rtept, else wpt) of a GPX 1.0/1.1 file."""
+    try:
+        root = ET.parse(path).getroot()
+    except (ET.ParseError, OSError) as exc:
+        raise FormatError(f"{path} is not a readable GPX file ({exc})") from exc
+    if not root.tag.endswith("gpx"):
+        raise FormatError(f"{path} is not a GPX file (root <{root.tag}>)")
+    pts = [e for e in root.iter() if e.tag.endswith("}trkpt") or e.tag == "trkpt"]
+    if not pts:
+        pts = [e for e in root.iter() if e.tag.rsplit("}", 1)[-1] in ("rtept", "wpt")]
+    rows = []
+    for p in pts:
+        try:
+            lat, lon = float(p.get("lat")), float(p.get("lon"))
+        except (TypeError, ValueError) as exc:
+            raise FormatError(f"{path}: a track point without lat/lon") from exc
+        ele = utc = t = speed = np.nan
+        for c in p.iter():
+            tag = c.tag.rsplit("}", 1)[-1]
+            if not c.text:
+                continue
+            if tag == "ele":
+                ele = float(c.text)
+            elif tag == "time" and c is not p:
+                utc = parse_time(c.text)
+            elif tag == "t" and c.tag.startswith("{" + DASHVO_NS):
+                t = float(c.text)
+            elif tag == "speed":
+                speed = float(c.text)
+        rows.append((t, lat, lon, ele, utc, speed))
+    if not rows:
+        raise FormatError(f"{path} has no track points")
+    a = np.array(rows, dtype=np.float64)
+    return GpsTrack(a[:, 0], a[:, 1], a[:, 2], a[:, 3],
+                    None if np.all(np.isnan(a[:, 5])) else a[:, 5],
+                    utc=None if np.all(np.isnan(a[:, 4])) else a[:, 4],
+                    source=f"GPX {Path(path).name}")
+
+
+_CSV_NAMES = {
+    "t": ("t_s", "t", "video_t", "time_s"),
+    "lat": ("lat", "latitude"),
+    "lon": ("lon", "lng", "long", "longitude"),
+    "alt": ("alt_m", "alt", "ele", "elevation", "altitude"),
+    "utc": ("utc", "time", "timestamp", "datetime", "date_time"),
+    "speed": ("speed2d_mps", "speed", "speed_mps"),
+    "fix": ("fix",),
+    "dop": ("dop",),
+}
+
+
+def read_track_csv(path: str | os.PathLike) -> GpsTrack:
+    """A CSV with a header naming latitude/longitude (and optionally time, altitude, speed)."""
+    try:
+        with open(path, newline="", encoding="utf-8-sig") as f:
+            rows = list(csv.reader(f))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise FormatError(f"{path} is not a readable CSV file ({exc})") from exc
+    if len(rows) < 2:
+        raise FormatError(f"{path} has no data rows")
+    head = [h.strip().lower() for h in rows[0]]
+    idx = {}
+    for k, names in _CSV_NAMES.items():
+        for n in names:
+            if n in head:
+                idx[k] = head.index(n)
+                break
+    if "lat" not in idx or "lon" not in idx:
+        raise FormatError(f"{path}: no latitude/longitude columns in the header {rows[0]}")
+
+    def num(r, k):
+        try:
+            return float(r[idx[k]]) if k in idx and r[idx[k]].strip() != "" else np.nan
+        except ValueError:
+            return np.nan
+
+    def tm(r):
+        if "utc" not in idx or not r[idx["utc"]].strip():
+            return np.nan
+        v = r[idx["utc"]].strip()
+        try:
+            return float(v)  # epoch seconds
+        except ValueError:
+            return parse_time(v)
+
+    data = [(num(r, "t"), num(r, "lat"), num(r, "lon"), num(r, "alt"), tm(r), num(r, "speed"),
+             num(r, "fix"), num(r, "dop")) for r in rows[1:] if r]
+    a = np.array(data, dtype=np.float64)
+
+    def opt(j):
+        return None if np.all(np.isnan(a[:, j])) else a[:, j]
+
+    return GpsTrack(a[:, 0], a[:, 1], a[:, 2], a[:, 3], opt(5), utc=opt(4), fix=opt(6),
+                    dop=opt(7), source=f"CSV {Path(path).name}")
+
+
+def load_gps_track(source: str | os.PathLike, *, time_offset: float = 0.0,
+                   video_start_utc: float | str | None = None, min_fix: int = 3,
+                   max_dop: float | None = 5.0) -> GpsTrack:
+    """GPS track of a GoPro video / raw GPMF file (via the reader) or of a GPX/CSV file.
+
+    Times come out on the video clock (s). For a file without video times, the first point is
+    put at `time_offset` s, or every point at `utc - video_start_utc` (epoch s or ISO string)
+    when that is given. Points without a fix >= `min_fix` or with DOP > `max_dop` are dropped
+    (where the file says). Raises FormatError when no usable point is left.
+    """
+    from dashvo.telemetry.gps import track_from_telemetry
+    from dashvo.telemetry.source import read_telemetry
+
+    p = Path(source)
+    if not p.is_file():
+        raise InputError(f"GPS source {p}: no such file")
+    suffix = p.suffix.lower()
+    if suffix in VIDEO_SUFFIXES or suffix in GPMF_SUFFIXES:
+        track = track_from_telemetry(read_telemetry(p), min_fix, max_dop)
+    else:
+        if suffix == ".gpx":
+            track = read_gpx(p)
+        elif suffix in (".csv", ".txt"):
+            track = read_track_csv(p)
+        else:
+            raise FormatError(f"{p}: GPS files must be .gpx or .csv, or a GoPro video / GPMF")
+        track = _video_times(track, time_offset, video_start_utc, p)
+        track = filter_track(track, min_fix, max_dop)
+    if len(track) == 0:
+        st = track.stats
+        if st.get("total", 0) and st.get("no_fix", 0) == st["total"] - st.get("empty", 0):
+            raise FormatError(f"{p}: GPS never locked ({st['total']} points, none with a "
+                              f"fix >= {min_fix})")
+        raise FormatError(f"{p}: no usable GPS point ({_stats_text(st)})")
+    return track
+
+
+def _video_times(track: GpsTrack, time_offset: float, video_start_utc, p: Path) -> GpsTrack:
+    if video_start_utc is not None:
+        if track.utc is None:
+            raise FormatError(f"{p} has no UTC times to align with video_start_utc")
+        t0 = parse_time(video_start_utc) if isinstance(video_start_utc, str) \
+            else float(video_start_utc)
+        track.t = track.utc - t0
+    elif np.all(np.isfinite(track.t)):
+        pass  # our own file: video times kept
+    elif track.utc is not None and np.all(np.isfinite(track.utc)):
+        track.t = track.utc - track.utc[0] + float(time_offset)
+    else:
+        raise FormatError(f"{p}: track points have no times, cannot match them to video frames")
+    if np.any(np.diff(track.t) < 0):
+        order = np.argsort(track.t, kind="stable")
+        track = track.subset(order)
+    return track
+
+
+def _stats_text(st: dict) -> str:
+    return (f"{st.get('total', 0)} points: {st.get('empty', 0)} empty, "
+            f"{st.get('no_fix', 0)} without fix, {st.get('poor_dop', 0)} with DOP > "
+            f"{st.get('max_dop')}")
