@@ -96,7 +96,9 @@ def _fit(obj: np.ndarray, corners: list[np.ndarray], size: tuple[int, int], mode
     imgs = [c.reshape(-1, 1, 2).astype(np.float32) for c in corners]
     _, K, D, rv, tv = cv2.calibrateCamera(objs, imgs, size, np.eye(3), None, flags=flags,
                                           criteria=_CRITERIA)
-    return K, D.ravel(), list(rv), list(tv), flags
+    # OpenCV may hand back all 14 terms; keep the model's own (the rest are fixed at 0).
+    n = 8 if model == "rational" else 5
+    return K, D.ravel()[:n].copy(), list(rv), list(tv), flags
 
 
 def reprojection_errors(obj: np.ndarray, corners: np.ndarray, rvec: np.ndarray, tvec: np.ndarray,

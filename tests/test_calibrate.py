@@ -1,0 +1,200 @@
+"""Calibration: real OpenCV sample views, and boards rendered with a known camera."""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from dashvo.camera.board import Board, coverage, detect_corners, larger_board
+from dashvo.camera.calibrate import View, calibrate_views
+from dashvo.errors import CameraError
+
+W, H = 640, 480
+K_TRUE = np.array([[610.0, 0, 327.0], [0, 606.0, 243.0], [0, 0, 1]])
+DIST_TRUE = np.array([-0.22, 0.09, 0.0015, -0.001, -0.02])
+FISH_TRUE = np.array([0.03, -0.02, 0.01, -0.004])
+BOARD = Board(9, 6, 0.03)
+
+
+def _rays(K: np.ndarray, dist: np.ndarray, fisheye: bool, ss: int = 2) -> np.ndarray:
+    """(H*ss, W*ss, 2) normalized undistorted coordinates of supersampled pixel positions.
+
+    Undistorted exactly on a 4 px lattice and interpolated in between (distortion is smooth).
+    """
+    step = 4
+    uc = np.arange(-step, W + 2 * step, step, dtype=np.float64)
+    vc = np.arange(-step, H + 2 * step, step, dtype=np.float64)
+    uu, vv = np.meshgrid(uc, vc)
+    pix = np.stack([uu, vv], -1).reshape(-1, 1, 2)
+    crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-10)
+    if fisheye:
+        n = cv2.fisheye.undistortPoints(pix, K, dist, criteria=crit)
+    else:
+        try:  # OpenCV 5 takes the criteria here; 4.x has undistortPointsIter
+            n = cv2.undistortPoints(pix, K, dist, criteria=crit)
+        except (cv2.error, TypeError):
+            n = cv2.undistortPointsIter(pix, K, dist, None, None, crit)
+    coarse = n.reshape(len(vc), len(uc), 2).astype(np.float32)
+    u = (np.arange(W * ss) + 0.5) / ss - 0.5
+    v = (np.arange(H * ss) + 0.5) / ss - 0.5
+    mu, mv = np.meshgrid((u + step) / step, (v + step) / step)
+    return cv2.remap(coarse, mu.astype(np.float32), mv.astype(np.float32),
+                     cv2.INTER_LINEAR).astype(np.float64)
+
+
+def _render(rays: np.ndarray, R: np.ndarray, t: np.ndarray, board: Board,
+            rng: np.random.Generator, ss: int = 2) -> np.ndarray:
+    """Grayscale uint8 image of `board` (board-to-camera R, t) seen along `rays`."""
+    Hm = np.column_stack([R[:, 0], R[:, 1], t])
+    x = np.concatenate([rays, np.ones(rays.shape[:2] + (1,))], -1) @ np.linalg.inv(Hm).T
+    bx, by = x[..., 0] / x[..., 2] / board.square, x[..., 1] / x[..., 2] / board.square
+    check = (np.floor(bx) + np.floor(by)) % 2
+    inside = (bx >= -1) & (bx <= board.cols) & (by >= -1) & (by <= board.rows)
+    margin = (bx >= -2) & (bx <= board.cols + 1) & (by >= -2) & (by <= board.rows + 1)
+    img = np.full(bx.shape, 110.0)
+    img[margin] = 215.0
+    img[inside] = np.where(check[inside] > 0, 215.0, 35.0)
+    img = img.reshape(H, ss, W, ss).mean(axis=(1, 3))
+    img = cv2.GaussianBlur(img, (0, 0), 0.6) + rng.normal(0, 2.0, img.shape)
+    return np.clip(img, 0, 255).astype(np.uint8)
+
+
+def _poses(n: int, rng: np.random.Generator, K: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """`n` board poses that keep the whole board (and its margin) in view, spread over the image."""
+    obj = BOARD.object_points().astype(np.float64)
+    centre = obj.mean(axis=0)
+    out = []
+    while len(out) < n:
+        rvec = np.radians(rng.uniform([-35, -35, -25], [35, 35, 25]))
+        R = cv2.Rodrigues(rvec)[0]
+        z = rng.uniform(0.35, 0.7)
+        # aim the board centre at a random point of the image
+        u, v = rng.uniform([0.1 * W, 0.1 * H], [0.9 * W, 0.9 * H])
+        ray = np.linalg.inv(K) @ np.array([u, v, 1.0])
+        t = ray * z - R @ centre
+        cam = obj @ R.T + t
+        if cam[:, 2].min() < 0.15:
+            continue
+        p = cam[:, :2] / cam[:, 2:]
+        pix = p @ K[:2, :2].T + K[:2, 2]
+        pad = 2.5 * BOARD.square / z * K[0, 0]
+        if (pix.min(axis=0) > pad).all() and (pix.max(axis=0) < [W - pad, H - pad]).all():
+            out.append((R, t))
+    return out
+
+
+def _views(K: np.ndarray, dist: np.ndarray, fisheye: bool, n: int, seed: int) -> list[View]:
+    rng = np.random.default_rng(seed)
+    rays = _rays(K, dist, fisheye)
+    views = []
+    for i, (R, t) in enumerate(_poses(n, rng, K)):
+        corners, _ = detect_corners(_render(rays, R, t, BOARD, rng), BOARD, "auto")
+        if corners is not None:
+            views.append(View(f"synth{i:02d}", corners))
+    return views
+
+
+@pytest.fixture(scope="module")
+def synth_views() -> list[View]:
+    return _views(K_TRUE, DIST_TRUE, False, 14, seed=3)
+
+
+def test_synthetic_board_recovers_known_camera(synth_views: list[View]) -> None:
+    assert len(synth_views) >= 12
+    cal = calibrate_views(synth_views, W, H, BOARD)
+    cam = cal.camera
+    assert cal.rms < 0.2
+    assert abs(cam.fx / K_TRUE[0, 0] - 1) < 0.005
+    assert abs(cam.fy / K_TRUE[1, 1] - 1) < 0.005
+    assert abs(cam.cx - K_TRUE[0, 2]) < 2 and abs(cam.cy - K_TRUE[1, 2]) < 2
+    # distortion: compare the displacement it causes rather than the (correlated) coefficients
+    edge = np.array([[[64.0, 48.0]], [[576.0, 432.0]], [[64.0, 240.0]], [[320.0, 48.0]]])
+    ideal_true = cv2.undistortPoints(edge, K_TRUE, DIST_TRUE, P=K_TRUE)
+    ideal_fit = cv2.undistortPoints(edge, cam.K, cam.dist, P=cam.K)
+    assert np.abs(ideal_true - ideal_fit).max() < 1.0
+    assert len(cal.view_rms) == len(synth_views) and not cal.rejected
+    assert 0.4 < cal.coverage <= 1.0
+
+
+def test_outlier_view_is_rejected_and_recalibrated(synth_views: list[View]) -> None:
+    bad = View("shuffled", synth_views[0].corners[::-1].copy())
+    bad.corners[:27] += 4.0  # a view whose corners do not fit any board pose well
+    cal = calibrate_views(synth_views + [bad], W, H, BOARD, max_view_rms=1.0)
+    assert "shuffled" in cal.rejected and "shuffled" not in cal.view_rms
+    assert abs(cal.camera.fx / K_TRUE[0, 0] - 1) < 0.005
+
+
+def test_rational_and_fix_aspect_models(synth_views: list[View]) -> None:
+    rat = calibrate_views(synth_views, W, H, BOARD, model="rational")
+    assert rat.camera.dist.size == 8 and rat.rms < 0.2
+    assert abs(rat.camera.fx / K_TRUE[0, 0] - 1) < 0.01
+    fixed = calibrate_views(synth_views, W, H, BOARD, fix_aspect=True)
+    assert fixed.camera.fx == pytest.approx(fixed.camera.fy)
+
+
+def test_fisheye_model_recovers_known_camera() -> None:
+    K = np.array([[330.0, 0, 322.0], [0, 330.0, 238.0], [0, 0, 1]])
+    views = _views(K, FISH_TRUE, True, 12, seed=5)
+    assert len(views) >= 10
+    cal = calibrate_views(views, W, H, BOARD, model="fisheye")
+    assert cal.rms < 0.25
+    assert abs(cal.camera.fx / K[0, 0] - 1) < 0.01
+    assert abs(cal.camera.cx - K[0, 2]) < 3 and abs(cal.camera.cy - K[1, 2]) < 3
+    assert cal.camera.dist.size == 4
+
+
+def test_too_few_views_names_them(synth_views: list[View]) -> None:
+    with pytest.raises(CameraError, match=r"synth00.*needs at least 3"):
+        calibrate_views(synth_views[:2], W, H, BOARD)
+
+
+def test_board_parse_and_geometry() -> None:
+    b = Board.parse("9x6", 0.025)
+    assert b.pattern_size == (9, 6) and b.n_corners == 54
+    obj = b.object_points()
+    assert obj.shape == (54, 3) and obj[1, 0] == pytest.approx(0.025) and obj[9, 1] > 0
+    for bad in ("9", "9x", "axb", "2x6"):
+        with pytest.raises(CameraError):
+            Board.parse(bad, 0.025)
+    with pytest.raises(CameraError):
+        Board.parse("9x6", 0)
+
+
+def test_coverage_counts_cells() -> None:
+    pts = np.array([[1.0, 1.0], [639.0, 479.0], [2.0, 2.0]], np.float32)
+    assert coverage([pts], W, H) == pytest.approx(0.02)
+
+
+def test_given_board_too_small_is_detected() -> None:
+    rng = np.random.default_rng(0)
+    rays = _rays(K_TRUE, DIST_TRUE, False)
+    R = cv2.Rodrigues(np.radians([10.0, -15.0, 5.0]))[0]
+    t = np.array([-0.12, -0.075, 0.55])
+    img = _render(rays, R, t, BOARD, rng)
+    assert detect_corners(img, BOARD)[0] is not None
+    assert larger_board(img, BOARD, "classic") is None
+    small = Board(8, 6, 0.03)
+    if detect_corners(img, small, "classic")[0] is not None:
+        assert larger_board(img, small, "classic") == Board(9, 6, 0.03)
+    assert math.isfinite(float(img.mean()))
+
+
+def test_opencv_sample_matches_opencv_result(data_dir) -> None:
+    from dashvo.camera.calib_input import detect_in_images, expand_inputs
+
+    folder = data_dir / "calibration" / "opencv_chessboard"
+    images, videos = expand_inputs([str(folder)])
+    assert len(images) == 13 and not videos
+    board = Board.parse("9x6", 0.025)
+    det = detect_in_images(images, board)
+    assert len(det.views) == 13
+    w, h = det.image_size()
+    for fix_aspect in (False, True):
+        cal = calibrate_views(det.views, w, h, board, fix_aspect=fix_aspect)
+        cam = cal.camera
+        assert abs(cam.fx / 535.92 - 1) < 0.01 and abs(cam.fy / 535.92 - 1) < 0.01
+        assert abs(cam.cx - 342.28) < 5 and abs(cam.cy - 235.57) < 5
+        assert cal.rms < 0.5
