@@ -4,9 +4,100 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from dashvo.errors import ConfigError
+
+# Typical camera heights above the road (m). Used only when asked for by name
+# (`height_preset`), and the summary then says the height is an assumption.
+HEIGHT_PRESETS: dict[str, float] = {
+    "kitti": 1.65,  # KITTI recording car, left grey camera
+    "car-dashcam": 1.3,  # windscreen-mounted dashcam in a saloon car
+    "suv-dashcam": 1.6,  # windscreen-mounted dashcam in an SUV / van
+    "gopro-hood": 1.0,  # action camera on a car bonnet
+    "gopro-chest": 1.3,  # chest mount, walking
+    "gopro-head": 1.7,  # helmet / head mount, walking or cycling
+    "handheld": 1.5,  # held in front of a walking person
+}
+
+COMBINE_METHODS = ("median", "max", "trimmed")
+HORIZON_SOURCES = ("auto", "principal", "pitch", "row", "estimate")
+REGION_KINDS = ("trapezoid", "mask")
+
 
 @dataclass
 class SpeedConfig:
     """Visual speedometry. Disabled: the pipeline integrates with unit speed."""
 
     enabled: bool = False
+    # Scale. Height in metres > 0 makes the speed metric (the Speedometer's own argument wins);
+    # 0 and no preset: unit-free speed in camera heights per second.
+    camera_height: float = 0.0
+    height_preset: str = ""  # a key of HEIGHT_PRESETS, e.g. "car-dashcam"; never applied silently
+    # Horizon: "auto" = from the camera pitch when one is given, else the principal point row;
+    # "principal"; "pitch" (camera_pitch_deg, positive = camera tilted down); "row" (horizon_row);
+    # "estimate": fitted to the road points' motion (starts from the principal point, or the
+    # pitch when one is given; searched within horizon_search of the image height around it).
+    horizon: str = "auto"
+    camera_pitch_deg: float = 0.0
+    horizon_row: float = 0.5  # fraction of the image height, for horizon = "row"
+    horizon_search: float = 0.12  # for "estimate": +- this fraction of the image height
+    # Road region: a trapezoid ahead of the vehicle, or a mask image (white = road).
+    region: str = "trapezoid"
+    mask_path: str = ""
+    region_top: float = 0.15  # top edge: this fraction of the way from the horizon to the bottom
+    region_bottom: float = 0.92  # bottom edge as a fraction of the image height (clear of the hood)
+    region_top_width: float = 0.25  # width of the top edge, fraction of the image width
+    region_bottom_width: float = 0.8  # width of the bottom edge, fraction of the image width
+    # Monte Carlo road points tracked by KCF.
+    samples_per_frame: int = 3  # new random road points per frame
+    max_trackers: int = 12  # live road trackers at most (bounds the cost per frame)
+    max_age: int = 15  # frames a road point is tracked at most
+    patch_min: int = 24  # px, KCF patch at the top of the region
+    patch_max: int = 32  # px, KCF patch at the bottom of the region (road texture is coarser)
+    kcf_threshold: float = 0.5  # KCF peak response below which a point is lost (OpenCV: 0.5)
+    min_texture: float = 4.0  # grey-level standard deviation a new patch needs
+    predict: bool = True  # move each KCF search window to the row the current speed predicts
+    baseline: int = 3  # frames between the two rows a point's speed is taken from (at most)
+    # Combination, smoothing.
+    combine: str = "median"  # "median", "max" (paper) or "trimmed" (trimmed mean)
+    trim: float = 0.2  # fraction cut at each end for "trimmed"
+    smooth_seconds: float = 0.5  # moving-average window (causal in update(), centred in finish())
+    max_speed: float = 60.0  # camera heights per second; faster point speeds are rejected
+    allow_reverse: bool = False  # False: combined speeds below zero are clipped to zero
+    seed: int = 0  # random sampling is reproducible
+
+    def validate(self) -> SpeedConfig:
+        """Raise ConfigError for values the stage cannot run with."""
+        if self.combine not in COMBINE_METHODS:
+            raise ConfigError(f"speed.combine must be one of {', '.join(COMBINE_METHODS)}, "
+                              f"not {self.combine!r}")
+        if self.horizon not in HORIZON_SOURCES:
+            raise ConfigError(f"speed.horizon must be one of {', '.join(HORIZON_SOURCES)}, "
+                              f"not {self.horizon!r}")
+        if self.region not in REGION_KINDS:
+            raise ConfigError(f"speed.region must be 'trapezoid' or 'mask', not {self.region!r}")
+        if self.region == "mask" and not self.mask_path:
+            raise ConfigError("speed.region = 'mask' needs speed.mask_path")
+        if self.height_preset and self.height_preset not in HEIGHT_PRESETS:
+            raise ConfigError(f"unknown speed.height_preset {self.height_preset!r} "
+                              f"(known: {', '.join(HEIGHT_PRESETS)})")
+        if self.camera_height < 0:
+            raise ConfigError("speed.camera_height must be positive (or 0: unknown)")
+        if not 0.0 <= self.region_top < 1.0 or not 0.0 < self.region_bottom <= 1.0:
+            raise ConfigError("speed.region_top must be in [0, 1) and region_bottom in (0, 1]")
+        if not (0 < self.region_top_width <= 1 and 0 < self.region_bottom_width <= 1):
+            raise ConfigError("speed.region_top_width and region_bottom_width must be in (0, 1]")
+        if not 0.0 < self.horizon_row < 1.0:
+            raise ConfigError("speed.horizon_row must be a fraction of the image height in (0, 1)")
+        if not -60.0 < self.camera_pitch_deg < 60.0:
+            raise ConfigError("speed.camera_pitch_deg must be between -60 and 60 degrees")
+        if self.samples_per_frame < 1 or self.max_trackers < 1:
+            raise ConfigError("speed.samples_per_frame and max_trackers must be at least 1")
+        if self.max_age < 2 or self.baseline < 1:
+            raise ConfigError("speed.max_age must be at least 2 and speed.baseline at least 1")
+        if not 8 <= self.patch_min <= self.patch_max:
+            raise ConfigError("speed.patch_min must be at least 8 px and at most patch_max")
+        if not 0.0 <= self.trim < 0.5:
+            raise ConfigError("speed.trim must be in [0, 0.5)")
+        if self.smooth_seconds < 0 or self.max_speed <= 0:
+            raise ConfigError("speed.smooth_seconds must be >= 0 and speed.max_speed > 0")
+        return self

@@ -1,0 +1,62 @@
+"""Flat-ground model: image row <-> forward distance on the road (METHOD.md stage 6).
+
+A camera at height `h` over flat ground, pitched down by `pitch` (radians, 0 = optical axis
+parallel to the road), focal length `f` (px) and principal row `cy` (px). The ray through image
+row `v` meets the ground at forward distance `Z = h / tan(pitch + atan((v - cy) / f))`; with
+pitch 0 this is `Z = f h / (v - cy)`. Distances are in the unit of `h` (metres, or camera
+heights when h = 1).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class GroundModel:
+    """Rows and ground distances for one camera. `pitch` in radians, positive = tilted down."""
+
+    f: float
+    cy: float
+    height: float = 1.0
+    pitch: float = 0.0
+
+    @property
+    def horizon_row(self) -> float:
+        """Image row (px) of the horizon, where ground distance becomes infinite."""
+        return self.cy - self.f * math.tan(self.pitch)
+
+    def distance(self, v: np.ndarray | float) -> np.ndarray:
+        """Forward ground distance (unit of `height`) of rows `v` (px); NaN at or above the
+        horizon."""
+        v = np.asarray(v, dtype=np.float64)
+        if self.pitch == 0.0:
+            d = v - self.cy
+            with np.errstate(divide="ignore", invalid="ignore"):
+                z = self.f * self.height / d
+            return np.where(d > 0, z, np.nan)
+        angle = self.pitch + np.arctan((v - self.cy) / self.f)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z = self.height / np.tan(angle)
+        return np.where((angle > 0) & (angle < math.pi / 2), z, np.nan)
+
+    def row(self, z: np.ndarray | float) -> np.ndarray:
+        """Image row (px) of ground points at forward distance `z` (> 0, unit of `height`)."""
+        z = np.asarray(z, dtype=np.float64)
+        if self.pitch == 0.0:
+            return self.cy + self.f * self.height / z
+        return self.cy + self.f * np.tan(np.arctan2(self.height, z) - self.pitch)
+
+    def speed(self, v_old: np.ndarray, v_new: np.ndarray, dt: np.ndarray | float) -> np.ndarray:
+        """Forward speed (unit of `height` per second) of road points that moved from rows
+        `v_old` to rows `v_new` (px) in `dt` seconds: (Z(v_old) - Z(v_new)) / dt. NaN where a
+        row is at or above the horizon."""
+        return (self.distance(v_old) - self.distance(v_new)) / np.asarray(dt, dtype=np.float64)
+
+
+def pitch_from_horizon(horizon_row: float, f: float, cy: float) -> float:
+    """Camera pitch (radians, positive = tilted down) that puts the horizon at `horizon_row`."""
+    return math.atan((cy - horizon_row) / f)

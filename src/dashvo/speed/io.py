@@ -1,0 +1,88 @@
+"""Speed files and plots: speed.csv, speed.png, and road-mask images."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from dashvo.errors import ConfigError
+from dashvo.outputs import write_text_atomic, write_with
+
+CSV_HEADER = "time_s,raw_speed,smoothed_speed,n_points,flag"
+
+
+def write_speed_csv(path: str | os.PathLike, samples: Sequence) -> Path:
+    """Write one line per sample: time (s), raw speed, smoothed speed, road points used, flag."""
+    lines = [CSV_HEADER]
+    for s in samples:
+        lines.append(f"{s.time:.6f},{s.raw:.6g},{s.smoothed:.6g},{s.n_points},{s.flag}")
+    return write_text_atomic(path, "\n".join(lines) + "\n")
+
+
+def read_speed_csv(path: str | os.PathLike) -> list:
+    """The samples of a file written by `write_speed_csv`."""
+    from dashvo.speed.speedometer import SpeedSample
+
+    out = []
+    for line in Path(path).read_text(encoding="utf-8").splitlines()[1:]:
+        if not line.strip():
+            continue
+        t, raw, sm, n, flag = line.split(",")
+        out.append(SpeedSample(float(t), float(raw), float(sm), int(n), flag.strip()))
+    return out
+
+
+def plot_speed(path: str | os.PathLike, samples: Sequence,
+               reference: tuple[np.ndarray, np.ndarray] | None = None, unit: str = "m/s",
+               reference_label: str = "reference") -> Path:
+    """Speed over time (raw dots, smoothed line, carried frames marked) as an image file;
+    `reference` (times s, speeds) is drawn over it when given."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = np.array([s.time for s in samples])
+    raw = np.array([s.raw for s in samples])
+    sm = np.array([s.smoothed for s in samples])
+    carried = np.array([s.flag == "carried" for s in samples], dtype=bool)
+    fig, ax = plt.subplots(figsize=(9, 4), dpi=100)
+    if len(t):
+        ax.plot(t[~carried], raw[~carried], ".", ms=3, color="0.6", label="raw (per frame)")
+        ax.plot(t, sm, "-", color="tab:orange", lw=1.8, label="smoothed")
+        if carried.any():
+            ax.plot(t[carried], sm[carried], "x", ms=4, color="tab:red", label="carried")
+    if reference is not None:
+        ax.plot(reference[0], reference[1], "-", color="tab:blue", lw=1.2, label=reference_label)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel(f"speed ({unit})")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    suffix = Path(path).suffix or ".png"
+
+    def save(tmp: Path) -> None:
+        fig.savefig(tmp, format=suffix.lstrip("."))
+
+    try:
+        return write_with(path, save)
+    finally:
+        plt.close(fig)
+
+
+def read_mask(path: str | os.PathLike, width: int, height: int) -> np.ndarray:
+    """(height, width) bool road mask from an image file (white/non-zero = road), resized to the
+    processing size with nearest-neighbour sampling."""
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"speed mask image {p} not found")
+    img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
+    if img is None:
+        raise ConfigError(f"speed mask {p} is not a readable image")
+    if img.shape != (height, width):
+        img = cv2.resize(img, (width, height), interpolation=cv2.INTER_NEAREST)
+    return img > 127

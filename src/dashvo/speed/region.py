@@ -1,0 +1,58 @@
+"""The road region below the horizon where road points are sampled (pure arrays)."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from dashvo.errors import ConfigError
+
+
+def trapezoid_corners(width: int, height: int, horizon_row: float, cx: float, top: float,
+                      bottom: float, top_width: float, bottom_width: float) -> np.ndarray:
+    """(4, 2) corners (x, y px) of the road trapezoid: its top edge `top` of the way from the
+    horizon to the image bottom, its bottom edge at `bottom` * height, centred on column `cx`."""
+    h_row = min(max(horizon_row, 0.0), height - 2.0)
+    y0 = h_row + top * (height - 1 - h_row)
+    y1 = bottom * (height - 1)
+    if y1 <= y0 + 2:
+        raise ConfigError(
+            f"speed road region is empty: horizon at row {horizon_row:.0f} of {height}, region "
+            f"rows {y0:.0f}..{y1:.0f} (lower speed.region_top or raise speed.region_bottom)"
+        )
+    half0, half1 = top_width * width / 2, bottom_width * width / 2
+    return np.array([[cx - half0, y0], [cx + half0, y0], [cx + half1, y1], [cx - half1, y1]])
+
+
+def polygon_mask(width: int, height: int, corners: np.ndarray) -> np.ndarray:
+    """(H, W) bool mask, True inside the polygon `corners` (K, 2)."""
+    mask = np.zeros((height, width), np.uint8)
+    cv2.fillPoly(mask, [np.round(corners).astype(np.int32)], 1)
+    return mask.astype(bool)
+
+
+def clip_mask(mask: np.ndarray, horizon_row: float, margin: int) -> np.ndarray:
+    """`mask` with the rows at or above the horizon (+1 px) and a `margin` px border cleared,
+    so every road point has a finite ground distance and a whole patch."""
+    out = mask.copy()
+    out[: int(np.floor(horizon_row)) + 2] = False
+    if margin > 0:
+        out[:margin] = False
+        out[-margin:] = False
+        out[:, :margin] = False
+        out[:, -margin:] = False
+    return out
+
+
+def mask_coords(mask: np.ndarray) -> np.ndarray:
+    """(M, 2) float (x, y px) of the True pixels of `mask` (H, W), for `sample_points`."""
+    ys, xs = np.nonzero(mask)
+    return np.stack([xs, ys], axis=1).astype(np.float64)
+
+
+def sample_points(coords: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+    """`n` points (x, y px) drawn uniformly at random from the region pixels `coords` (M, 2)
+    (with replacement); (n, 2), or (0, 2) when the region is empty."""
+    if len(coords) == 0 or n <= 0:
+        return np.zeros((0, 2))
+    return coords[rng.integers(0, len(coords), size=n)]

@@ -1,0 +1,68 @@
+"""One road point tracked by OpenCV's KCF on a small crop that follows a predicted position.
+
+KCF searches only a window about 2.5 patches wide around where the point was. Road points low in
+the image move tens of pixels a frame (KITTI at 10 Hz), so each tracker is fed a fixed-size crop
+of the frame whose origin is moved by the predicted displacement: in crop coordinates the point
+is expected where it was, which is exactly where KCF looks. KCF reports whole crop pixels; the
+crop origin is sub-pixel, so frame positions are not rounded to whole pixels.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+
+def _kcf(threshold: float) -> cv2.Tracker:
+    """KCF on grey-level features only. OpenCV 5.1's defaults (colour names) fail on one-channel
+    images and cost 2-3x more; grey features compressed to one channel work on grey crops."""
+    params = cv2.TrackerKCF_Params()
+    params.desc_pca = cv2.TrackerKCF_GRAY
+    params.desc_npca = cv2.TrackerKCF_GRAY
+    params.compress_feature = True
+    params.compressed_size = 1
+    params.detect_thresh = threshold  # peak response below which the point counts as lost
+    return cv2.TrackerKCF_create(params)
+
+
+class RoadTracker:
+    """A KCF tracker on a `patch` px square around a road point; `crop` = 3 patches.
+    `threshold`: KCF's detection threshold (OpenCV default 0.5)."""
+
+    def __init__(self, image: np.ndarray, x: float, y: float, patch: int,
+                 threshold: float = 0.5):
+        self.patch = int(patch)
+        self.crop = 3 * self.patch
+        self._tracker = _kcf(threshold)
+        # crop origin (frame px) and the point in crop coordinates
+        self._origin = np.array([x, y]) - (self.crop - 1) / 2
+        self._local = np.array([(self.crop - 1) / 2, (self.crop - 1) / 2])
+        crop = self._cut(image)
+        p0 = int(round(self._local[0] - self.patch / 2))
+        self._tracker.init(crop, (p0, p0, self.patch, self.patch))
+        # OpenCV's KCF learns its model on the first update, not in init: without this the
+        # first real update returns the initial box and every later one lags a frame behind.
+        self._tracker.update(crop)
+        self._local = np.array([p0 + self.patch / 2, p0 + self.patch / 2])
+        self.position = self._origin + self._local
+
+    def _cut(self, image: np.ndarray) -> np.ndarray:
+        centre = self._origin + (self.crop - 1) / 2
+        return cv2.getRectSubPix(image, (self.crop, self.crop),
+                                 (float(centre[0]), float(centre[1])))
+
+    def update(self, image: np.ndarray, predicted: np.ndarray | None = None) -> bool:
+        """Track into `image` (H, W) uint8; search around `predicted` (x, y px) if given.
+        False when KCF loses the point (the tracker must then be dropped)."""
+        if predicted is not None:
+            self._origin = np.asarray(predicted, dtype=np.float64) - self._local
+        crop = self._cut(image)
+        try:
+            ok, box = self._tracker.update(crop)
+        except cv2.error:
+            return False
+        if not ok:
+            return False
+        self._local = np.array([box[0] + box[2] / 2, box[1] + box[3] / 2], dtype=np.float64)
+        self.position = self._origin + self._local
+        return True

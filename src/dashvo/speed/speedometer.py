@@ -1,0 +1,315 @@
+"""The visual speedometry stage: Monte Carlo road points, KCF tracking, flat-ground speed.
+
+Per frame: track the live road points (KCF, search window moved to the predicted row), drop
+those that fail, leave the road region or grow too old, turn each survivor's row change over
+up to `baseline` frames into a forward speed with the flat-ground model, combine them (median by
+default, the paper's maximum as an option), smooth with a causal moving average, then sample
+new random road points. Memory: the live points plus a few floats per frame.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from dashvo.camera.model import CameraModel
+from dashvo.errors import ConfigError
+from dashvo.input import Frame
+from dashvo.speed.combine import (
+    CausalMovingAverage,
+    centred_moving_average,
+    combine_speeds,
+    fill_carried,
+)
+from dashvo.speed.config import HEIGHT_PRESETS, SpeedConfig
+from dashvo.speed.ground import GroundModel, pitch_from_horizon
+from dashvo.speed.horizon import HorizonEstimator
+from dashvo.speed.region import (
+    clip_mask,
+    mask_coords,
+    polygon_mask,
+    sample_points,
+    trapezoid_corners,
+)
+from dashvo.speed.road_tracker import RoadTracker
+
+
+@dataclass
+class SpeedSample:
+    """Speed at one frame. `raw`: combined point speed of this frame; `smoothed`: causal moving
+    average (from update()) or centred one (from finish()). m/s, or camera heights per second
+    when unit-free. `flag` is "ok", or "carried" when no road point was usable (the speed is
+    the last one carried forward)."""
+
+    time: float
+    raw: float
+    smoothed: float
+    n_points: int
+    flag: str
+
+
+@dataclass
+class _RoadPoint:
+    tracker: RoadTracker
+    born: int
+    rows: deque = field(default_factory=deque)  # (time s, undistorted row px)
+    speed: float = float("nan")  # last speed of this point, unit of height per second
+
+
+class Speedometer:
+    """Forward speed from the road ahead, one `update` per frame in order.
+
+    `camera` is at the processing size of the frames. `camera_height` (m) makes the speed
+    metric; without it (and without `cfg.camera_height` or `cfg.height_preset`) the speed is in
+    camera heights per second ("unit-free"). `camera_pitch_deg` (positive = tilted down) moves
+    the horizon when `cfg.horizon` is "auto" or "pitch".
+    """
+
+    def __init__(self, camera: CameraModel, cfg: SpeedConfig, camera_height: float | None = None,
+                 camera_pitch_deg: float | None = None):
+        self.cfg = cfg.validate()
+        self.camera = camera
+        self.height, self.height_source = _resolve_height(cfg, camera_height)
+        pitch_deg, self.horizon_source = _resolve_pitch(cfg, camera, camera_pitch_deg)
+        self.pitch_deg = pitch_deg
+        self.ground = GroundModel(camera.fy, camera.cy, 1.0, math.radians(pitch_deg))
+        self.unit_free = self.height is None
+        self._horizon_est: HorizonEstimator | None = None
+        if cfg.horizon == "estimate":
+            span = cfg.horizon_search * camera.height
+            vh = self.ground.horizon_row
+            self._horizon_est = HorizonEstimator(vh - span, vh + span)
+            self.horizon_source = f"estimated from road points (prior: {self.horizon_source})"
+        self._prior_horizon = self.ground.horizon_row
+        self._scale = 1.0 if self.height is None else self.height
+        self._rng = np.random.default_rng(cfg.seed)
+        self._coords: np.ndarray | None = None
+        self._mask: np.ndarray | None = None
+        self.region_corners: np.ndarray | None = None
+        self._points: list[_RoadPoint] = []
+        self._smoother = CausalMovingAverage(cfg.smooth_seconds)
+        self._last_speed = float("nan")  # last smoothed speed (height units / s)
+        self._last_time: float | None = None
+        self._frame = -1
+        # a few floats per frame, for finish()
+        self._times: list[float] = []
+        self._raw: list[float] = []
+        self._smoothed: list[float] = []
+        self._n: list[int] = []
+        self._flags: list[str] = []
+
+    # -- public -------------------------------------------------------------------------
+
+    def update(self, frame: Frame) -> SpeedSample:
+        """Track, measure and resample for `frame`; its causal speed sample."""
+        image = frame.image
+        if self._mask is None:
+            self._setup_region(image.shape[1], image.shape[0])
+        self._frame += 1
+        dt_frame = None if self._last_time is None else frame.time - self._last_time
+        speeds = self._track(image, frame.time, dt_frame)
+        raw = combine_speeds(speeds, self.cfg.combine, self.cfg.trim)
+        if np.isfinite(raw) and not self.cfg.allow_reverse:
+            raw = max(raw, 0.0)
+        ok = bool(np.isfinite(raw))
+        smoothed = self._smoother.push(frame.time, raw if ok else None)
+        if not np.isfinite(smoothed):
+            smoothed = self._last_speed
+        if np.isfinite(smoothed):
+            self._last_speed = smoothed
+        self._sample(image, frame.time)
+        if self._horizon_est is not None and self._frame % 5 == 4:
+            vh = self._horizon_est.estimate()
+            if vh is not None:
+                pitch = pitch_from_horizon(vh, self.camera.fy, self.camera.cy)
+                self.ground = GroundModel(self.camera.fy, self.camera.cy, 1.0, pitch)
+                self.pitch_deg = math.degrees(pitch)
+        self._last_time = frame.time
+        raw_out = raw if ok else (smoothed if np.isfinite(smoothed) else 0.0)
+        sm_out = smoothed if np.isfinite(smoothed) else 0.0
+        sample = SpeedSample(frame.time, raw_out * self._scale, sm_out * self._scale,
+                             int(np.isfinite(speeds).sum()), "ok" if ok else "carried")
+        self._times.append(sample.time)
+        self._raw.append(raw if ok else float("nan"))
+        self._smoothed.append(sample.smoothed)
+        self._n.append(sample.n_points)
+        self._flags.append(sample.flag)
+        return sample
+
+    def finish(self) -> list[SpeedSample]:
+        """All frames again with a centred moving average (same window, no latency) as
+        `smoothed`; frames before the first measurement get the first smoothed speed. For
+        speed.csv; the pipeline integrates with the causal speeds from update()."""
+        if not self._times:
+            return []
+        t = np.array(self._times)
+        raw = np.array(self._raw)
+        valid = np.isfinite(raw)
+        centred = centred_moving_average(t, raw, valid, self.cfg.smooth_seconds)
+        centred = fill_carried(centred) * self._scale
+        raw_filled = fill_carried(np.where(valid, raw, np.nan)) * self._scale
+        return [
+            SpeedSample(float(t[i]), float(raw_filled[i] if not valid[i] else raw[i] * self._scale),
+                        float(centred[i]), self._n[i], self._flags[i])
+            for i in range(len(t))
+        ]
+
+    def describe(self) -> dict:
+        """Settings that `speed_summary` reports: unit, height and horizon sources, region."""
+        return {
+            "unit": "m/s" if not self.unit_free else "camera heights/s (unit-free)",
+            "unit_free": self.unit_free,
+            "camera_height_m": self.height,
+            "height_source": self.height_source,
+            "horizon_source": self.horizon_source,
+            "horizon_row_px": round(self.ground.horizon_row, 2),
+            "prior_horizon_row_px": round(self._prior_horizon, 2),
+            "camera_pitch_deg": self.pitch_deg,
+            "combine": self.cfg.combine,
+            "smooth_seconds": self.cfg.smooth_seconds,
+            "region": self.cfg.region,
+            "region_corners_px": None if self.region_corners is None
+            else np.round(self.region_corners, 1).tolist(),
+            "max_trackers": self.cfg.max_trackers,
+        }
+
+    # -- internals ----------------------------------------------------------------------
+
+    def _setup_region(self, width: int, height: int) -> None:
+        cfg = self.cfg
+        self.camera.check_frame_size(width, height)
+        # KCF's search window (2.5 patches) must stay inside the image: rows replicated past the
+        # border are constant down a column, and a point there sticks at the edge.
+        margin = int(np.ceil(1.25 * cfg.patch_max)) + 1
+        if cfg.region == "mask":
+            from dashvo.speed.io import read_mask
+
+            mask = read_mask(cfg.mask_path, width, height)
+        else:
+            self.region_corners = trapezoid_corners(
+                width, height, self.ground.horizon_row, self.camera.cx, cfg.region_top,
+                cfg.region_bottom, cfg.region_top_width, cfg.region_bottom_width)
+            mask = polygon_mask(width, height, self.region_corners)
+        self._mask = clip_mask(mask, self.ground.horizon_row, margin)
+        self._coords = mask_coords(self._mask)
+        if len(self._coords) == 0:
+            raise ConfigError("speed road region holds no pixel below the horizon")
+        rows = self._coords[:, 1]
+        self._row_lo, self._row_hi = float(rows.min()), float(rows.max())
+
+    def _inside(self, xy: np.ndarray) -> bool:
+        x, y = int(round(xy[0])), int(round(xy[1]))
+        h, w = self._mask.shape
+        return 0 <= x < w and 0 <= y < h and bool(self._mask[y, x])
+
+    def _rows(self, xy: np.ndarray) -> float:
+        """Undistorted image row of the image point `xy` (x, y px)."""
+        if self.camera.has_distortion:
+            return float(self.camera.undistort_points(xy.reshape(1, 2))[0, 1])
+        return float(xy[1])
+
+    def _predict(self, p: _RoadPoint, dt: float | None) -> np.ndarray:
+        """Where the point should be in this frame: its row moved by the ground distance the
+        point's own last speed (else the current smoothed speed) covers in `dt`."""
+        xy = p.tracker.position
+        if not self.cfg.predict or dt is None or dt <= 0:
+            return xy
+        s = p.speed if np.isfinite(p.speed) else self._last_speed
+        if not np.isfinite(s) or s <= 0:
+            return xy
+        z = float(self.ground.distance(xy[1]))
+        if not np.isfinite(z):
+            return xy
+        z_next = max(z - s * dt, 0.3 * z)
+        v_next = float(self.ground.row(z_next))
+        vh = self.ground.horizon_row
+        x_next = self.camera.cx + (xy[0] - self.camera.cx) * (v_next - vh) / max(xy[1] - vh, 1.0)
+        return np.array([x_next, v_next])
+
+    def _track(self, image: np.ndarray, time: float, dt: float | None) -> np.ndarray:
+        cfg = self.cfg
+        speeds: list[float] = []
+        alive: list[_RoadPoint] = []
+        for p in self._points:
+            if self._frame - p.born >= cfg.max_age:
+                continue
+            if not p.tracker.update(image, self._predict(p, dt)):
+                continue
+            xy = p.tracker.position
+            if not self._inside(xy):
+                continue
+            p.rows.append((time, self._rows(xy)))
+            while len(p.rows) > cfg.baseline + 1:
+                p.rows.popleft()
+            t0, v0 = p.rows[0]
+            t1, v1 = p.rows[-1]
+            s = float(self.ground.speed(v0, v1, t1 - t0)) if t1 > t0 else float("nan")
+            if np.isfinite(s) and abs(s) <= cfg.max_speed:
+                p.speed = s
+                speeds.append(s)
+            if self._horizon_est is not None and len(p.rows) >= 2:
+                (ta, va), (tb, vb) = p.rows[-2], p.rows[-1]
+                self._horizon_est.add(self._frame, va, vb, tb - ta)
+            alive.append(p)
+        self._points = alive
+        return np.array(speeds, dtype=np.float64)
+
+    def _patch_size(self, y: float) -> int:
+        cfg = self.cfg
+        span = max(self._row_hi - self._row_lo, 1.0)
+        a = min(max((y - self._row_lo) / span, 0.0), 1.0)
+        return int(round(cfg.patch_min + a * (cfg.patch_max - cfg.patch_min)))
+
+    def _sample(self, image: np.ndarray, time: float) -> None:
+        cfg = self.cfg
+        room = min(cfg.samples_per_frame, cfg.max_trackers - len(self._points))
+        if room <= 0:
+            return
+        candidates = sample_points(self._coords, 3 * room, self._rng)
+        added = 0
+        for x, y in candidates:
+            if added >= room:
+                break
+            patch = self._patch_size(y)
+            r = patch // 2
+            xi, yi = int(x), int(y)
+            window = image[yi - r: yi + r, xi - r: xi + r]
+            if window.size == 0 or float(window.std()) < cfg.min_texture:
+                continue
+            tracker = RoadTracker(image, x, y, patch, cfg.kcf_threshold)
+            point = _RoadPoint(tracker, self._frame)
+            point.rows.append((time, self._rows(tracker.position)))
+            self._points.append(point)
+            added += 1
+
+
+def _resolve_height(cfg: SpeedConfig, camera_height: float | None) -> tuple[float | None, str]:
+    if camera_height is not None:
+        if not camera_height > 0:
+            raise ConfigError(f"camera height must be positive, not {camera_height}")
+        return float(camera_height), "given"
+    if cfg.camera_height > 0:
+        return float(cfg.camera_height), "config speed.camera_height"
+    if cfg.height_preset:
+        return HEIGHT_PRESETS[cfg.height_preset], f"preset {cfg.height_preset!r} (assumed)"
+    return None, "unknown (unit-free)"
+
+
+def _resolve_pitch(cfg: SpeedConfig, camera: CameraModel,
+                   camera_pitch_deg: float | None) -> tuple[float, str]:
+    if cfg.horizon == "row":
+        row = cfg.horizon_row * (camera.height - 1)
+        pitch = math.degrees(pitch_from_horizon(row, camera.fy, camera.cy))
+        return pitch, f"configured row {cfg.horizon_row:g} of the image height"
+    if cfg.horizon == "principal":
+        return 0.0, "principal point"
+    given = camera_pitch_deg if camera_pitch_deg is not None else None
+    if cfg.horizon == "pitch":
+        pitch = given if given is not None else cfg.camera_pitch_deg
+        return float(pitch), f"camera pitch {pitch:g} deg"
+    if given is not None:
+        return float(given), f"camera pitch {given:g} deg"
+    return 0.0, "principal point"
