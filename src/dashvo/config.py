@@ -54,6 +54,7 @@ class TrackConfig:
     fallback: str = "medianflow"  # "medianflow" (forward-backward LK) or "none"
     patch_size: int = 32  # px, square correlation window (power of two is fastest)
     learning_rate: float = 0.125  # MOSSE filter update rate (Bolme et al.: 0.125)
+    mosse_iterations: int = 2  # correlations per frame, each re-centred on the last peak
     psr_threshold: float = 8.0  # peak-to-sidelobe ratio below which MOSSE has failed
     predict: bool = True  # predict each feature from its own recent motion before tracking
     min_movement: float = 0.05  # px/frame; less counts as "no movement"

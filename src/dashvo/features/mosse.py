@@ -87,16 +87,34 @@ class MosseBank:
         # smooth filter rather than an inverse filter.
         self.B[slots] = energy + self.reg * energy.mean(axis=(1, 2), keepdims=True)
 
-    def track(self, slots: np.ndarray, image: np.ndarray, centres: np.ndarray
-              ) -> tuple[np.ndarray, np.ndarray]:
-        """Shift (N, 2) from `centres` to the response peak (sub-pixel) and PSR (N,)."""
+    def track(self, slots: np.ndarray, image: np.ndarray, centres: np.ndarray,
+              iterations: int = 2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Shift (N, 2) from `centres` to the response peak (sub-pixel), PSR (N,) and the
+        spectra (N, s, s//2+1) of the patches at the last iterate (reusable by `update`).
+
+        Each iteration re-centres the patch on the peak found so far: the cosine window biases
+        a single correlation toward the patch centre, and re-centring removes that bias.
+        """
         n = len(slots)
-        if n == 0:
-            return np.empty((0, 2), np.float32), np.empty(0, np.float32)
-        F = self._spectra(image, centres)
         s = self.size
-        resp = sfft.irfft2(F * (self.A[slots] / self.B[slots]), s=(s, s), workers=-1)
-        resp = resp.astype(np.float32, copy=False)
+        if n == 0:
+            return (np.empty((0, 2), np.float32), np.empty(0, np.float32),
+                    np.empty((0, s, s // 2 + 1), np.complex64))
+        H = self.A[slots] / self.B[slots]
+        total = np.zeros((n, 2), np.float32)
+        for i in range(max(1, iterations)):
+            F = self._spectra(image, centres + total)
+            resp = sfft.irfft2(F * H, s=(s, s), workers=-1).astype(np.float32, copy=False)
+            step, psr = self._peak(resp)
+            total += step
+            if i > 0:
+                # A real peak stays put when re-centred on; one that jumps is noise.
+                psr[np.abs(step).max(axis=1) > 1.0] = 0.0
+        return total, psr, F
+
+    def _peak(self, resp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Sub-pixel peak offset from the patch centre (N, 2) and PSR (N,) of responses."""
+        n, s, _ = resp.shape
         flat = resp.reshape(n, -1)
         idx = flat.argmax(axis=1)
         py, px = np.divmod(idx, s)
@@ -107,13 +125,12 @@ class MosseBank:
             den = prev - 2 * mid + nxt
             return np.where(np.abs(den) > 1e-9, 0.5 * (prev - nxt) / np.where(den == 0, 1, den), 0)
 
-        dx = parabola(resp[rows, py, (px - 1) % s], peak, resp[rows, py, (px + 1) % s])
-        dy = parabola(resp[rows, (py - 1) % s, px], peak, resp[rows, (py + 1) % s, px])
-        dx = np.clip(dx, -0.5, 0.5)
-        dy = np.clip(dy, -0.5, 0.5)
+        dx = np.clip(parabola(resp[rows, py, (px - 1) % s], peak, resp[rows, py, (px + 1) % s]),
+                     -0.5, 0.5)
+        dy = np.clip(parabola(resp[rows, (py - 1) % s, px], peak, resp[rows, (py + 1) % s, px]),
+                     -0.5, 0.5)
         shift = np.stack([px + dx - s // 2, py + dy - s // 2], axis=1).astype(np.float32)
-        psr = self._psr(resp, py, px, peak)
-        return shift, psr
+        return shift, self._psr(resp, py, px, peak)
 
     @staticmethod
     def _psr(resp: np.ndarray, py: np.ndarray, px: np.ndarray, peak: np.ndarray) -> np.ndarray:
@@ -131,11 +148,13 @@ class MosseBank:
         std = np.sqrt(np.maximum(total2 / m - mean**2, 1e-12))
         return ((peak - mean) / std).astype(np.float32)
 
-    def update(self, slots: np.ndarray, image: np.ndarray, centres: np.ndarray) -> None:
-        """Running-average update of the filters with the appearance at `centres`."""
+    def update(self, slots: np.ndarray, image: np.ndarray | None = None,
+               centres: np.ndarray | None = None, spectra: np.ndarray | None = None) -> None:
+        """Running-average update of the filters with the appearance at `centres` in `image`,
+        or with `spectra` already computed there (as returned by `track`)."""
         if len(slots) == 0 or self.rate <= 0:
             return
-        F = self._spectra(image, centres)
+        F = spectra if spectra is not None else self._spectra(image, centres)
         energy = (F.real**2 + F.imag**2).astype(np.float32)
         r = self.rate
         self.A[slots] = (1 - r) * self.A[slots] + r * (self.G[None] * np.conj(F))

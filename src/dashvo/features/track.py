@@ -86,7 +86,7 @@ class FeatureTracker:
         guess = old + self.vel[slots] if t.predict else old.copy()
         if t.tracker == "opencv-mosse":
             raise NotImplementedError  # pragma: no cover - reserved preset name
-        shift, psr = self.bank.track(slots, image, guess)
+        shift, psr, spectra = self.bank.track(slots, image, guess, t.mosse_iterations)
         new = guess + shift
         ok = psr >= t.psr_threshold
         via_fallback = np.zeros(len(slots), bool)
@@ -117,7 +117,7 @@ class FeatureTracker:
         keep = ~dead
         relearn = keep & via_fallback
         update = keep & ok & ~via_fallback
-        self.bank.update(slots[update], image, new[update])
+        self.bank.update(slots[update], spectra=spectra[update])
         self.bank.init(slots[relearn], image, new[relearn])
         stats.tracked = int((ok & ~via_fallback).sum())
         stats.fallback = int(via_fallback.sum())

@@ -1,0 +1,92 @@
+"""Relative motion from projected point sets with a known answer."""
+
+import math
+
+import numpy as np
+import pytest
+
+from dashvo.config import MotionConfig
+from dashvo.motion.essential import estimate_motion
+from dashvo.trajectory.poses import rotation_angle_deg, rotvec_to_rot
+
+K = np.array([[700.0, 0, 400], [0, 700.0, 240], [0, 0, 1]])
+
+
+def project(X: np.ndarray) -> np.ndarray:
+    x = X @ K.T
+    return x[:, :2] / x[:, 2:]
+
+
+def scene(n=200, seed=0):
+    rng = np.random.default_rng(seed)
+    return np.c_[rng.uniform(-15, 15, n), rng.uniform(-3, 1.5, n), rng.uniform(6, 60, n)]
+
+
+def two_views(R_rel, c, noise=0.0, seed=0):
+    """Points seen from the origin and from a camera at c with orientation R_rel (cam->world)."""
+    X = scene(seed=seed)
+    X1 = (X - c) @ R_rel  # world -> camera 1: R_rel^T (X - c)
+    rng = np.random.default_rng(seed + 1)
+    return (project(X) + rng.normal(0, noise, (len(X), 2)),
+            project(X1) + rng.normal(0, noise, (len(X), 2)))
+
+
+@pytest.mark.parametrize("estimator", ["lmeds", "ransac", "magsac"])
+@pytest.mark.parametrize("selection", ["heuristic", "cheirality"])
+def test_recovers_known_rotation_and_direction(estimator, selection):
+    R = rotvec_to_rot(np.radians([0.5, 3.0, -0.3]))
+    c = np.array([0.2, 0.05, 1.5])
+    p0, p1 = two_views(R, c, noise=0.3)
+    m = estimate_motion(p0, p1, K, MotionConfig(estimator=estimator, selection=selection))
+    assert m.status == "ok"
+    assert rotation_angle_deg(m.R.T @ R) < 0.1
+    direction = c / np.linalg.norm(c)
+    assert math.degrees(math.acos(np.clip(m.direction @ direction, -1, 1))) < 1.0
+    assert m.inlier_ratio > 0.8
+
+
+def test_outliers_do_not_break_lmeds():
+    R = rotvec_to_rot(np.radians([0.0, -2.0, 0.0]))
+    c = np.array([0.0, 0.0, 1.0])
+    p0, p1 = two_views(R, c, noise=0.2)
+    rng = np.random.default_rng(5)
+    bad = rng.choice(len(p1), 40, replace=False)
+    p1[bad] += rng.uniform(-40, 40, (40, 2))
+    m = estimate_motion(p0, p1, K, MotionConfig())
+    assert rotation_angle_deg(m.R.T @ R) < 0.15
+    assert m.direction[2] > 0.99
+
+
+def test_heuristic_prefers_forward_when_reversing():
+    R = np.eye(3)
+    c = np.array([0.0, 0.0, -1.0])  # the camera backs up
+    p0, p1 = two_views(R, c)
+    fwd = estimate_motion(p0, p1, K, MotionConfig())
+    assert fwd.direction[2] > 0.99  # the paper's heuristic: translation taken as forward
+    rev = estimate_motion(p0, p1, K, MotionConfig(allow_reverse=True))
+    assert rev.direction[2] < -0.99  # cheirality tells reversing apart
+
+
+def test_sideways_translation_is_zeroed_by_threshold():
+    c = np.array([1.0, 0.0, 0.2])
+    p0, p1 = two_views(np.eye(3), c)
+    m = estimate_motion(p0, p1, K, MotionConfig(sideways_ratio=2.0))
+    assert m.status == "sideways" and np.allclose(m.direction, 0)
+    m = estimate_motion(p0, p1, K, MotionConfig(sideways_ratio=10.0))
+    assert m.status == "ok" and m.direction[0] > 0.9
+
+
+def test_still_camera_and_too_few_points_hold_the_pose():
+    p0, _ = two_views(np.eye(3), np.array([0, 0, 1.0]))
+    m = estimate_motion(p0, p0 + 0.01, K, MotionConfig())
+    assert m.status == "still" and not m.moved
+    m = estimate_motion(p0[:5], p0[:5] + 3, K, MotionConfig(min_features=12))
+    assert m.status == "few" and np.allclose(m.R, np.eye(3))
+
+
+def test_implausible_rotation_is_rejected():
+    R = rotvec_to_rot(np.radians([0.0, 40.0, 0.0]))
+    p0, p1 = two_views(R, np.array([0, 0, 1.0]))
+    keep = (p1[:, 0] > -2000) & (p1[:, 0] < 2800)
+    m = estimate_motion(p0[keep], p1[keep], K, MotionConfig(max_rotation_deg=30))
+    assert m.status == "rejected"
