@@ -79,7 +79,7 @@ def _matrix_node(node: cv2.FileNode) -> np.ndarray | None:
 def _read_filestorage(p: Path) -> CameraModel:
     try:
         fs = cv2.FileStorage(str(p), cv2.FILE_STORAGE_READ | cv2.FILE_STORAGE_FORMAT_AUTO)
-    except cv2.error as exc:
+    except (cv2.error, SystemError) as exc:  # the binding raises SystemError on parse errors
         raise CameraError(f"camera file {p} is not valid OpenCV YAML/JSON") from exc
     try:
         if not fs.isOpened():

@@ -1,0 +1,101 @@
+"""Camera files and the camera model."""
+
+import json
+
+import numpy as np
+import pytest
+
+from dashvo.camera.io import read_camera, write_camera
+from dashvo.camera.model import CameraModel
+from dashvo.errors import CameraError
+
+
+def test_reads_opencv_yaml_from_real_calibration(data_dir):
+    cam = read_camera(data_dir / "calibration/opencv_chessboard/left_intrinsics.yml")
+    assert (cam.width, cam.height) == (640, 480)
+    assert cam.fx == pytest.approx(535.9157, abs=1e-3)
+    assert cam.cx == pytest.approx(342.2832, abs=1e-3)
+    assert cam.dist[0] == pytest.approx(-0.26637, abs=1e-4)
+
+
+def test_reads_kitti_calib_and_needs_image_size(data_dir):
+    calib = data_dir / "kitti/snippet_a/calib.txt"
+    cam = read_camera(calib, (1226, 370))
+    assert cam.fx == pytest.approx(707.0912) and cam.cy == pytest.approx(183.1104)
+    with pytest.raises(CameraError, match="no image size"):
+        read_camera(calib)
+
+
+def test_write_then_read_round_trip(tmp_path):
+    K = np.array([[500.0, 0, 320], [0, 505.0, 240], [0, 0, 1]])
+    cam = CameraModel(K, 640, 480, np.array([0.1, -0.05, 0.001, 0.002, 0.01]))
+    write_camera(tmp_path / "cam.yaml", cam, {"rms": 0.3})
+    back = read_camera(tmp_path / "cam.yaml")
+    assert np.allclose(back.K, K) and np.allclose(back.dist, cam.dist)
+    assert (back.width, back.height) == (640, 480)
+
+
+def test_reads_json_filestorage(tmp_path):
+    doc = {"image_width": 640, "image_height": 480,
+           "camera_matrix": {"type_id": "opencv-matrix", "rows": 3, "cols": 3, "dt": "d",
+                             "data": [500.0, 0, 320, 0, 500.0, 240, 0, 0, 1]},
+           "distortion_coefficients": {"type_id": "opencv-matrix", "rows": 5, "cols": 1,
+                                       "dt": "d", "data": [0.1, 0, 0, 0, 0]}}
+    (tmp_path / "cam.json").write_text(json.dumps(doc))
+    cam = read_camera(tmp_path / "cam.json")
+    assert cam.fx == 500.0 and cam.dist[0] == pytest.approx(0.1)
+
+
+def test_reads_ros_camera_info(tmp_path):
+    (tmp_path / "ros.yaml").write_text(
+        "image_width: 752\nimage_height: 480\ncamera_name: cam0\n"
+        "camera_matrix:\n  rows: 3\n  cols: 3\n  data: [458.654, 0, 367.215, 0, 457.296, 248.375,"
+        " 0, 0, 1]\ndistortion_model: plumb_bob\ndistortion_coefficients:\n  rows: 1\n  cols: 5\n"
+        "  data: [-0.28340811, 0.07395907, 0.00019359, 1.76187114e-05, 0.0]\n")
+    cam = read_camera(tmp_path / "ros.yaml")
+    assert cam.fx == pytest.approx(458.654) and cam.width == 752
+    assert cam.dist[0] == pytest.approx(-0.28340811)
+
+
+@pytest.mark.parametrize("text, message", [
+    ("%YAML:1.0\n---\nimage_width: 640\n", "no camera_matrix"),
+    ("not: [valid", "not valid"),
+    ("%YAML:1.0\n---\ncamera_matrix: !!opencv-matrix\n  rows: 2\n  cols: 2\n  dt: d\n"
+     "  data: [1, 0, 0, 1]\nimage_width: 10\nimage_height: 10\n", "9 values"),
+])
+def test_malformed_camera_files_raise_camera_error(tmp_path, text, message):
+    p = tmp_path / "bad.yaml"
+    p.write_text(text)
+    with pytest.raises(CameraError, match=message):
+        read_camera(p)
+
+
+def test_missing_and_binary_camera_files(tmp_path):
+    with pytest.raises(CameraError, match="not found"):
+        read_camera(tmp_path / "none.yaml")
+    (tmp_path / "bin.yaml").write_bytes(b"\xff\xfe\x00\x81")
+    with pytest.raises(CameraError):
+        read_camera(tmp_path / "bin.yaml")
+
+
+def test_scaling_keeps_the_field_of_view_and_refuses_other_aspect():
+    cam = CameraModel.from_fov(1600, 900, 90.0)
+    half = cam.scaled(800, 450)
+    assert half.hfov_deg == pytest.approx(90.0, abs=0.01)
+    assert half.fx == pytest.approx(cam.fx / 2)
+    assert half.cx == pytest.approx((800 - 1) / 2)
+    with pytest.raises(CameraError, match="aspect ratio"):
+        cam.scaled(800, 800)
+    assert cam.is_guess and "guess" in cam.source
+
+
+def test_undistort_points_inverts_distortion():
+    import cv2
+
+    K = np.array([[500.0, 0, 320], [0, 500.0, 240], [0, 0, 1]])
+    dist = np.array([-0.2, 0.05, 0, 0, 0])
+    cam = CameraModel(K, 640, 480, dist)
+    ideal = np.array([[100.0, 80.0], [500.0, 400.0], [320.0, 240.0]])
+    rays = np.c_[(ideal - K[:2, 2]) / 500.0, np.ones(3)]
+    distorted, _ = cv2.projectPoints(rays, np.zeros(3), np.zeros(3), K, dist)
+    assert np.allclose(cam.undistort_points(distorted.reshape(-1, 2)), ideal, atol=0.05)

@@ -1,0 +1,48 @@
+"""The configuration tree: presets, TOML files, validation."""
+
+import pytest
+
+from dashvo.config import Config, config_to_toml, load_config
+from dashvo.errors import ConfigError
+
+
+def test_default_is_the_paper_preset():
+    cfg = load_config()
+    assert cfg.detect.grid_rows == 2 and cfg.detect.grid_cols == 2  # quadrants
+    assert cfg.detect.fast_threshold[1] < cfg.detect.fast_threshold[0]  # lower at the bottom
+    assert cfg.detect.max_features == 200
+    assert cfg.track.tracker == "mosse" and cfg.track.fallback == "medianflow"
+    assert cfg.motion.estimator == "lmeds" and cfg.motion.selection == "heuristic"
+
+
+def test_toml_overrides_and_round_trip(tmp_path):
+    p = tmp_path / "c.toml"
+    p.write_text('[motion]\nestimator = "ransac"\ninterval = 4\n[detect]\nfast_threshold = 20\n')
+    cfg = load_config(p)
+    assert cfg.motion.estimator == "ransac" and cfg.motion.interval == 4
+    assert cfg.detect.fast_threshold == [20]
+    p2 = tmp_path / "back.toml"
+    p2.write_text(config_to_toml(cfg))
+    assert load_config(p2) == cfg
+
+
+@pytest.mark.parametrize("text, message", [
+    ("[motion]\nestimater = 'lmeds'\n", "unknown setting motion.estimater"),
+    ("[motion]\nestimator = 'svd'\n", "motion.estimator"),
+    ("[track]\nmax_strikes = 'five'\n", "must be an integer"),
+    ("[detect]\ngrid_rows = 3\nfast_threshold = [1, 2]\n", "grid_rows=3"),
+    ("[motion\n", "not valid TOML"),
+])
+def test_bad_config_files(tmp_path, text, message):
+    p = tmp_path / "c.toml"
+    p.write_text(text)
+    with pytest.raises(ConfigError, match=message):
+        load_config(p)
+
+
+def test_motion_interval_follows_frame_rate():
+    cfg = Config()
+    assert cfg.motion_interval(10.0) == 2
+    assert cfg.motion_interval(30.0) >= 4
+    cfg.motion.interval = 3
+    assert cfg.motion_interval(60.0) == 3

@@ -1,0 +1,70 @@
+"""Frame sources: videos, image folders, KITTI sequences, and their errors."""
+
+import cv2
+import numpy as np
+import pytest
+
+from dashvo.errors import InputError
+from dashvo.input import open_source
+from dashvo.input.frames import processing_size
+
+
+def test_video_frames_have_container_times_and_processing_size(data_dir):
+    src = open_source(data_dir / "gopro/max-heromode.mp4", 800)
+    assert (src.width, src.height) == (848, 480)
+    assert (src.out_width, src.out_height) == processing_size(848, 480, 800) == (800, 452)
+    times = []
+    for f in src:
+        assert f.image.shape == (452, 800) and f.image.dtype == np.uint8
+        times.append(f.time)
+        if len(times) == 30:
+            break
+    dt = np.diff(times)
+    assert times[0] == 0.0 and np.allclose(dt, 1 / 29.97, atol=2e-3)
+
+
+def test_kitti_sequence_has_camera_ground_truth_and_10hz(data_dir):
+    src = open_source(data_dir / "kitti/snippet_a", 800)
+    assert src.kind == "kitti" and src.frame_count == 51 and src.fps == 10.0
+    assert src.camera is not None and src.camera.fx == pytest.approx(707.0912)
+    assert src.ground_truth is not None and src.ground_truth.name == "poses.txt"
+    last = list(src)[-1]
+    assert last.index == 50 and last.time == pytest.approx(5.0)
+
+
+def test_image_folder_with_times_or_fps(tmp_path):
+    for i in range(3):
+        cv2.imwrite(str(tmp_path / f"im{i:02d}.png"), np.full((20, 30), i * 40, np.uint8))
+    with pytest.raises(InputError, match="--fps"):
+        open_source(tmp_path)
+    src = open_source(tmp_path, 800, fps=5.0)
+    assert [f.time for f in src] == pytest.approx([0, 0.2, 0.4])
+    (tmp_path / "times.txt").write_text("10.0\n10.5\n11.5\n")
+    assert [f.time for f in open_source(tmp_path)] == pytest.approx([0, 0.5, 1.5])
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda p: p / "missing.mp4", "not found"),
+    (lambda p: (p / "notes.mp4").write_text("hello") and p / "notes.mp4", "not a readable video"),
+    (lambda p: p, "holds no images"),
+])
+def test_bad_inputs(tmp_path, make, message):
+    with pytest.raises(InputError, match=message):
+        open_source(make(tmp_path))
+
+
+def test_file_without_video_stream(tmp_path):
+    import av
+
+    path = tmp_path / "audio.mp4"
+    with av.open(str(path), "w") as out:
+        stream = out.add_stream("aac", rate=16000)
+        frame = av.AudioFrame.from_ndarray(np.zeros((1, 1024), np.float32), format="fltp",
+                                           layout="mono")
+        frame.sample_rate = 16000
+        for packet in stream.encode(frame):
+            out.mux(packet)
+        for packet in stream.encode(None):
+            out.mux(packet)
+    with pytest.raises(InputError, match="no video stream"):
+        open_source(path)

@@ -1,0 +1,50 @@
+"""Pose helpers and Umeyama alignment."""
+
+import numpy as np
+import pytest
+
+from dashvo.trajectory.align import umeyama
+from dashvo.trajectory.integrate import PoseIntegrator, PoseRecord
+from dashvo.trajectory.poses import (
+    interpolate_pose,
+    make_pose,
+    quat_to_rot,
+    rot_to_quat,
+    rotation_angle_deg,
+    rotvec_to_rot,
+)
+
+
+def test_quaternion_round_trip():
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        R = rotvec_to_rot(rng.normal(size=3))
+        assert np.allclose(quat_to_rot(rot_to_quat(R)), R, atol=1e-9)
+    assert np.allclose(rot_to_quat(np.eye(3)), [0, 0, 0, 1])
+
+
+def test_umeyama_recovers_a_similarity():
+    rng = np.random.default_rng(1)
+    x = rng.normal(size=(40, 3))
+    R = rotvec_to_rot([0.2, -0.5, 0.3])
+    y = 2.5 * x @ R.T + [1.0, -2.0, 0.5]
+    al = umeyama(x, y)
+    assert al.s == pytest.approx(2.5) and np.allclose(al.R, R) and np.allclose(al.apply(x), y)
+    rigid = umeyama(x, x @ R.T, with_scale=False)
+    assert rigid.s == 1.0 and np.allclose(rigid.R, R)
+
+
+def test_interpolation_and_integration():
+    T0 = np.eye(4)
+    T1 = make_pose(rotvec_to_rot([0, np.radians(10), 0]), [0, 0, 2])
+    mid = interpolate_pose(T0, T1, 0.5)
+    assert rotation_angle_deg(mid[:3, :3]) == pytest.approx(5.0)
+    assert np.allclose(mid[:3, 3], [0, 0, 1])
+    integ = PoseIntegrator()
+    for i in range(4):
+        integ.add_frame(PoseRecord(i, i * 0.1, np.eye(4)))
+        if i == 0:
+            integ.hold()
+    integ.add_motion(np.eye(3), np.array([0, 0, 1.0]), 3.0)
+    recs = integ.finish()
+    assert [r.pose[2, 3] for r in recs] == pytest.approx([0, 1, 2, 3])
