@@ -1,0 +1,160 @@
+"""Focal refinement on a rendered 90 degree turn (camera driving forward while yawing)."""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from dashvo.camera.model import CameraModel
+from dashvo.camera.refine_focal import (
+    SegmentTracks,
+    TrackPair,
+    TrackTurn,
+    collect_tracks,
+    refine_focal,
+    scale_focal,
+    turn_from_poses,
+)
+from dashvo.errors import CameraError
+from dashvo.trajectory.poses import rotvec_to_rot
+
+W, H = 320, 240
+F_TRUE = 300.0
+K_TRUE = np.array([[F_TRUE, 0, 161.0], [0, F_TRUE, 118.0], [0, 0, 1]])
+ROOM = (np.array([-12.0, -4.5, -12.0]), np.array([20.0, 1.5, 20.0]))  # y down, floor at +1.5
+
+
+def turn_path(n: int, turn_deg: float = 90.0, radius: float = 6.0
+              ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Camera-to-world (R, p) along an arc: forward (+z) while yawing right by `turn_deg`."""
+    out = []
+    for k in range(n):
+        psi = math.radians(turn_deg) * k / (n - 1)
+        R = np.array([[math.cos(psi), 0, math.sin(psi)], [0, 1, 0],
+                      [-math.sin(psi), 0, math.cos(psi)]])
+        p = np.array([radius * (1 - math.cos(psi)), 0.0, radius * math.sin(psi)])
+        out.append((R, p))
+    return out
+
+
+def _texture(rng: np.random.Generator, size: int = 512) -> np.ndarray:
+    """Two-octave blurred noise, seamless when tiled (blurred on a wrapped copy)."""
+    pad = 32
+    noise = np.pad(rng.random((size, size)).astype(np.float32), pad, mode="wrap")
+    tex = (cv2.GaussianBlur(noise, (0, 0), 2.0) * 2.0
+           + cv2.GaussianBlur(noise, (0, 0), 6.0) * 4.0)[pad:-pad, pad:-pad]
+    tex -= tex.mean()
+    return (128 + 60 * tex / tex.std()).astype(np.float32)
+
+
+def render_room(R: np.ndarray, p: np.ndarray, tex: np.ndarray, K: np.ndarray = K_TRUE,
+                ss: int = 2, texel: float = 0.025) -> np.ndarray:
+    """Grayscale uint8 (H, W) view from inside a textured box room (ray cast, supersampled)."""
+    u = (np.arange(W * ss) + 0.5) / ss - 0.5
+    v = (np.arange(H * ss) + 0.5) / ss - 0.5
+    uu, vv = np.meshgrid(u, v)
+    rays = np.stack([(uu - K[0, 2]) / K[0, 0], (vv - K[1, 2]) / K[1, 1], np.ones_like(uu)], -1)
+    d = rays @ R.T
+    lo, hi = ROOM
+    with np.errstate(divide="ignore"):
+        t_axis = np.where(d > 0, (hi - p) / d, (lo - p) / d)
+    t_axis[~np.isfinite(t_axis)] = np.inf
+    axis = np.argmin(t_axis, axis=-1)
+    t = np.take_along_axis(t_axis, axis[..., None], -1)
+    q = p + t * d
+    # texture coordinates on the face hit: the two other axes, offset per face
+    uv_by_axis = {0: (2, 1), 1: (0, 2), 2: (0, 1)}
+    tu = np.zeros(axis.shape, np.float32)
+    tv = np.zeros(axis.shape, np.float32)
+    for a, (i, j) in uv_by_axis.items():
+        m = axis == a
+        tu[m] = q[..., i][m] / texel + 97 * a
+        tv[m] = q[..., j][m] / texel + 53 * a
+    img = cv2.remap(tex, tu, tv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+    img = img.reshape(H, ss, W, ss).mean(axis=(1, 3))
+    return np.clip(img, 0, 255).astype(np.uint8)
+
+
+@pytest.fixture(scope="module")
+def turn_frames() -> list[np.ndarray]:
+    tex = _texture(np.random.default_rng(4))
+    return [render_room(R, p, tex, ss=1) for R, p in turn_path(31)]
+
+
+def _camera(scale: float = 1.0) -> CameraModel:
+    return scale_focal(CameraModel(K_TRUE, W, H), scale)
+
+
+def test_rendered_turn_recovers_focal_from_10_percent_off(turn_frames) -> None:
+    tracks = collect_tracks(turn_frames)
+    assert len(tracks.pairs) >= 5 and tracks.n_frames == 31
+    turn = TrackTurn(tracks)
+    assert turn(_camera()) == pytest.approx(90.0, abs=2.0)
+    for wrong in (1.1, 0.9):
+        res = refine_focal(turn, _camera(wrong), 90.0)
+        assert abs(res.after.fx / F_TRUE - 1) < 0.02, (wrong, res.after.fx)
+        assert res.after.fy == pytest.approx(res.after.fx)
+        assert res.turn_after == pytest.approx(90.0, abs=0.5)
+        assert (res.turn_before < 90.0) == (wrong > 1)
+        assert len(res.evaluations) < 25
+
+
+def _point_tracks(n_frames: int, noise_px: float, rng: np.random.Generator,
+                  mount: np.ndarray | None = None, turn_deg: float = 90.0) -> SegmentTracks:
+    """Exact projections of random scene points along the turn (+ pixel noise), no images."""
+    pts = rng.uniform(ROOM[0] + 0.5, ROOM[1] - 0.5, (3000, 3))
+    path = turn_path(n_frames, turn_deg)
+    tracks = SegmentTracks(W, H, n_frames)
+    M = np.eye(3) if mount is None else mount  # camera mounted rotated on the vehicle
+
+    def project(R: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        Rc = R @ M
+        cam = (pts - p) @ Rc  # world -> camera: Rc^T (X - p)
+        z = cam[:, 2]
+        uv = cam[:, :2] / z[:, None] * F_TRUE + K_TRUE[:2, 2]
+        ok = (z > 0.5) & (uv[:, 0] > 0) & (uv[:, 0] < W) & (uv[:, 1] > 0) & (uv[:, 1] < H)
+        return uv + rng.normal(0, noise_px, uv.shape), ok
+
+    step = 3
+    for k in range(0, n_frames - step, step):
+        ua, oa = project(*path[k])
+        ub, ob = project(*path[k + step])
+        m = oa & ob
+        tracks.pairs.append(TrackPair(k, k + step, ua[m].astype(np.float32),
+                                      ub[m].astype(np.float32)))
+    return tracks
+
+
+def test_point_tracks_turn_and_mounting() -> None:
+    rng = np.random.default_rng(1)
+    tracks = _point_tracks(61, 0.3, rng)
+    assert TrackTurn(tracks)(_camera()) == pytest.approx(90.0, abs=1.0)
+    # a camera pitched down 10 deg and rolled 5 deg still measures the vehicle's turn
+    mount = rotvec_to_rot(np.radians([-10.0, 0.0, 5.0]))
+    tilted = _point_tracks(61, 0.3, rng, mount=mount)
+    assert TrackTurn(tilted)(_camera()) == pytest.approx(90.0, abs=1.0)
+    res = refine_focal(TrackTurn(tilted), _camera(1.1), 90.0)
+    assert abs(res.after.fx / F_TRUE - 1) < 0.02
+
+
+def test_turn_from_poses_beyond_180() -> None:
+    poses = []
+    for k in range(28):
+        T = np.eye(4)
+        T[:3, :3] = rotvec_to_rot(np.array([0.0, math.radians(10.0 * k), 0.0]))
+        poses.append(T)
+    assert turn_from_poses(poses) == pytest.approx(270.0)
+
+
+def test_refine_focal_with_a_model_turn_function() -> None:
+    # turn ~ 1 / s around the true focal: any pluggable estimator is searched the same way
+    def model_turn(cam: CameraModel) -> float:
+        return -math.degrees(2 * math.atan(math.tan(math.radians(45.0)) * F_TRUE / cam.fx))
+
+    res = refine_focal(model_turn, _camera(1.3), 90.0)
+    assert res.after.fx == pytest.approx(F_TRUE, rel=1e-3)
+    with pytest.raises(CameraError, match="cannot be made"):
+        refine_focal(lambda cam: 10.0, _camera(), 90.0)
