@@ -161,7 +161,7 @@ def test_heading_check_synthetic():
     true = np.where(tv < 5, 6 * tv, 30 - 2 * (tv - 5))
     res = gyro_heading_check(tv, np.array([_yaw(a) for a in true]), (t_imu, w))
     assert abs(res["heading_error_final_deg"]) < 0.05 and res["heading_error_max_deg"] < 0.05
-    assert res["gyro_heading_change_deg"] == pytest.approx(true[-1], abs=0.05)
+    assert res["imu_heading_change_deg"] == pytest.approx(true[-1], abs=0.05)
     res = gyro_heading_check(tv, np.array([_yaw(0.9 * a) for a in true]), (t_imu, w))
     assert res["heading_error_final_deg"] == pytest.approx(-0.1 * true[-1], abs=0.05)
     assert res["rotation_ratio"] == pytest.approx(0.9, abs=0.01)
@@ -196,3 +196,27 @@ def test_gyro_axis_mapping_on_max_heromode(data_dir):
     assert total(Ri) < 0.5 * total(Rc)
     res = gyro_heading_check(tc, Rc, g)
     assert abs(res["heading_error_final_deg"]) < 3.0
+
+
+def test_run_gps_check_one_call(data_dir, tmp_path):
+    """The helper `dashvo run` calls: GPS from the video, IMU heading from CORI x IORI."""
+    from dashvo.telemetry.check import run_gps_check
+    from dashvo.telemetry.gpx import load_gps_track
+    from dashvo.telemetry.source import read_telemetry
+
+    video = data_dir / "gopro" / "max-heromode.mp4"
+    gps = load_gps_track(video)
+    t = np.arange(0.0, 10.4, 1 / 29.97)
+    en_t = interpolate_track(gps.t, track_enu(gps)[:, :2], np.clip(t, gps.t[0], gps.t[-1]))
+    pos = vo_from_en(en_t, deg=30.0, scale=0.5, noise=0.02, seed=5)
+    _, ti, Ri = imu_orientation(read_telemetry(video), "image")
+    from dashvo.telemetry.verify import interpolate_rotations
+
+    R = interpolate_rotations(ti, Ri, t)
+    out = run_gps_check(video, t, pos, rotations=R, out_dir=tmp_path)
+    json.dumps(out)
+    assert out["gps"]["scale"] == pytest.approx(2.0, rel=0.02) and out["gps"]["rms_m"] < 0.1
+    assert out["gps"]["points"] == 191 and out["warnings"] == []
+    assert out["rotation"]["reference"].startswith("CORI x IORI")
+    assert abs(out["rotation"]["heading_error_final_deg"]) < 0.1
+    assert set(out["outputs"]) == {"gps_overlay", "trajectory_geo_gpx", "trajectory_geo_geojson"}

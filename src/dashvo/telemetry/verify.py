@@ -110,7 +110,8 @@ def verify_trajectory(times: np.ndarray, positions: np.ndarray, gps: GpsTrack,
         "mean_m": float(err.mean()),
         "final_m": float(err[-1]),
         "scale": float(A.s),
-        "rotation_deg": float(math.degrees(math.atan2(A.R[1, 0], A.R[0, 0]))),
+        "rotation_deg": _ground_rotation_deg(A.R),
+        "camera_azimuth_deg": _azimuth_deg(A.R),
         "vo_path_length": vo_len,
         "gps_path_length_m": gps_len,
         "path_length_ratio": float(A.s * vo_len / gps_len) if gps_len > 0 else float("nan"),
@@ -127,9 +128,29 @@ def verify_trajectory(times: np.ndarray, positions: np.ndarray, gps: GpsTrack,
     return res
 
 
+def _forward_en(R: np.ndarray) -> np.ndarray:
+    """The VO forward axis (camera z at the first frame) in east-north after rotation R."""
+    f = R @ (np.array([0.0, 1.0]) if R.shape == (2, 2) else np.array([0.0, 1.0, 0.0]))
+    return f[:2]
+
+
+def _ground_rotation_deg(R: np.ndarray) -> float:
+    """Rotation (deg, counter-clockwise seen from above) taking VO (x, z) onto (east, north);
+    for 3D, that of the forward axis projected on the ground."""
+    f = _forward_en(R)
+    return float((math.degrees(math.atan2(f[1], f[0])) - 90.0 + 180.0) % 360.0 - 180.0)
+
+
+def _azimuth_deg(R: np.ndarray) -> float:
+    """Compass azimuth (deg from north, clockwise) of the first camera's optical axis."""
+    f = _forward_en(R)
+    return float(math.degrees(math.atan2(f[0], f[1])) % 360.0)
+
+
 SUMMARY_KEYS = ("align", "n_associated", "n_vo", "n_gps", "rms_m", "max_m", "mean_m", "final_m",
-                "scale", "rotation_deg", "vo_path_length", "gps_path_length_m",
-                "path_length_ratio", "speed_corr", "speed_factor", "n_speed", "speed_source")
+                "scale", "rotation_deg", "camera_azimuth_deg", "vo_path_length",
+                "gps_path_length_m", "path_length_ratio", "speed_corr", "speed_factor", "n_speed",
+                "speed_source")
 
 
 def verification_summary(result: dict) -> dict:
@@ -278,8 +299,8 @@ def gyro_heading_check(times: np.ndarray, rotations: np.ndarray, gyro, *,
     in camera axes) such as `imu_orientation(tel, "image")` for stabilised footage.
     `time_offset` s is added to the IMU times. Returns heading error figures
     (deg): `heading_error_final_deg`, `heading_error_rms_deg`, `heading_error_max_deg`,
-    `vo_heading_change_deg`, `gyro_heading_change_deg`, `vo_rotation_total_deg` and
-    `gyro_rotation_total_deg` (sums of frame-to-frame angles), `rotation_ratio`,
+    `vo_heading_change_deg`, `imu_heading_change_deg`, `vo_rotation_total_deg` and
+    `imu_rotation_total_deg` (sums of frame-to-frame angles), `rotation_ratio`,
     `rel_rotation_error_median_deg`, `n_frames`; arrays `heading_vo_deg`, `heading_gyro_deg`.
     """
     t = np.asarray(times, float)
@@ -319,9 +340,9 @@ def gyro_heading_check(times: np.ndarray, rotations: np.ndarray, gyro, *,
         "heading_error_rms_deg": float(np.sqrt(np.mean(he ** 2))),
         "heading_error_max_deg": float(np.max(np.abs(he))),
         "vo_heading_change_deg": float(hv[-1]),
-        "gyro_heading_change_deg": float(hg[-1]),
+        "imu_heading_change_deg": float(hg[-1]),
         "vo_rotation_total_deg": tot_v,
-        "gyro_rotation_total_deg": tot_g,
+        "imu_rotation_total_deg": tot_g,
         "rotation_ratio": tot_v / tot_g if tot_g > 0 else float("nan"),
         "rel_rotation_error_median_deg": float(np.median(rel_err)) if len(rel_err) else 0.0,
         "final_rotation_error_deg": float(rotation_angle_deg(Rv[-1].T @ Rg[-1])),
