@@ -126,3 +126,15 @@ def test_load_from_video(data_dir):
     tr = load_gps_track(data_dir / "gopro" / "max-heromode.mp4")
     assert tr.source == "GPS5" and len(tr) == 191
     assert 0.0 <= tr.t[0] < 0.1 and 10.4 < tr.t[-1] < 10.6
+
+
+def test_gps5_utc_follows_gpsu_and_retimes_a_stale_stamp():
+    from dashvo.telemetry.gps import gps5_utc
+
+    times = np.arange(30) / 10.0  # 3 payloads of 10 samples at 10 Hz
+    payload = np.repeat([0, 1, 2], 10)
+    gpsu = np.repeat([1000.0 - 1.5, 1001.02, 1002.0], 10)  # the first stamp is stale
+    utc, n = gps5_utc(times, payload, gpsu)
+    assert n == 1
+    np.testing.assert_allclose(utc[10:20], 1001.02 + np.arange(10) / 10.0)
+    np.testing.assert_allclose(utc[:10], 1000.01 + np.arange(10) / 10.0)  # median offset

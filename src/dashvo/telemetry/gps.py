@@ -66,18 +66,37 @@ def track_from_telemetry(tel: Telemetry, min_fix: int = 3,
                       "GPS9")
     elif s5 is not None and s5.values is not None and len(s5.values):
         v = s5.values
-        utc = None
+        utc, retimed = None, 0
         if "GPSU" in s5.extra:
-            # GPSU stamps the payload's first GPS5 sample; later ones follow at the stream rate
-            first = np.searchsorted(s5.extra["payload"], s5.extra["payload"], side="left")
-            utc = s5.extra["GPSU"] + (s5.times - s5.times[first])
+            utc, retimed = gps5_utc(s5.times, s5.extra["payload"], s5.extra["GPSU"])
         fix = s5.extra.get("GPSF")
         dop = s5.extra["GPSP"] / 100.0 if "GPSP" in s5.extra else None
         tr = GpsTrack(s5.times.copy(), v[:, 0].copy(), v[:, 1].copy(), v[:, 2].copy(),
                       v[:, 3].copy(), v[:, 4].copy(), utc, fix, dop, "GPS5")
+        out = filter_track(tr, min_fix, max_dop)
+        out.stats["gpsu_retimed"] = retimed
+        return out
     else:
         raise FormatError(f"{tel.source or 'telemetry'} has no GPS stream (GPS5 or GPS9)")
     return filter_track(tr, min_fix, max_dop)
+
+
+def gps5_utc(times: np.ndarray, payload: np.ndarray, gpsu: np.ndarray,
+             max_dev_s: float = 0.5) -> tuple[np.ndarray, int]:
+    """UTC (s since 1970) of GPS5 samples: the payload's GPSU stamps its first sample, later
+    ones follow at the stream's rate (their video-clock spacing). A payload whose GPSU is off
+    the others' GPSU-minus-video-time by more than `max_dev_s` (a stale stamp: seen on the
+    first payload of max-heromode.mp4, 1.48 s early; normal jitter is below 0.06 s) is re-timed
+    from the median offset. Returns (utc (N,), number of payloads re-timed)."""
+    first = np.searchsorted(payload, payload, side="left")
+    k0 = first == np.arange(len(payload))
+    off = gpsu[k0] - times[k0]
+    med = float(np.median(off))
+    bad = np.abs(off - med) > max_dev_s
+    stamp = gpsu[k0].copy()
+    stamp[bad] = times[k0][bad] + med
+    per_sample = stamp[np.cumsum(k0) - 1]
+    return per_sample + (times - times[first]), int(bad.sum())
 
 
 def filter_track(tr: GpsTrack, min_fix: int = 3, max_dop: float | None = 5.0) -> GpsTrack:

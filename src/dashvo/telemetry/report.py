@@ -37,8 +37,8 @@ def gps_summary(track: GpsTrack) -> dict:
     """Points kept/dropped, fix and DOP figures, time span, path length (2D, m), speeds."""
     st = dict(track.stats)
     d: dict = {"stream": track.source, "points": len(track), **{
-        k: st[k] for k in ("total", "empty", "no_fix", "poor_dop", "min_fix", "max_dop")
-        if k in st}}
+        k: st[k] for k in ("total", "empty", "no_fix", "poor_dop", "min_fix", "max_dop",
+                           "gpsu_retimed") if k in st}}
     if len(track) == 0:
         return d
     if track.fix is not None:
@@ -96,7 +96,9 @@ def summary_text(s: dict) -> str:
         dop = (f"; DOP median {g['dop_median']}, max {g['dop_max']}" if "dop_median" in g else "")
         lines.append(f"    fix: {fix or 'unknown'}{dop}")
         if "utc_first" in g:
-            lines.append(f"    UTC {g['utc_first']} .. {g['utc_last']}")
+            retimed = (f" ({g['gpsu_retimed']} stale GPSU stamp(s) re-timed)"
+                       if g.get("gpsu_retimed") else "")
+            lines.append(f"    UTC {g['utc_first']} .. {g['utc_last']}{retimed}")
         t0, t1 = g.get("t_first_s", float("nan")), g.get("t_last_s", float("nan"))
         lines.append(f"    video t {t0:.2f}..{t1:.2f}"
                      f" s, {g.get('rate_hz', 0):.1f} Hz; path {g['path_length_m']:.1f} m (2D), "
