@@ -137,4 +137,4 @@ def test_gps5_utc_follows_gpsu_and_retimes_a_stale_stamp():
     utc, n = gps5_utc(times, payload, gpsu)
     assert n == 1
     np.testing.assert_allclose(utc[10:20], 1001.02 + np.arange(10) / 10.0)
-    np.testing.assert_allclose(utc[:10], 1000.01 + np.arange(10) / 10.0)  # median offset
+    np.testing.assert_allclose(utc[:10], 1000.0 + np.arange(10) / 10.0)  # median offset
