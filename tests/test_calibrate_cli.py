@@ -7,7 +7,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from test_calibrate import BOARD, DIST_TRUE, K_TRUE, H, W, _poses, _rays, _render
+from test_calibrate import BOARD, DIST_TRUE, K_TRUE, _poses, _rays, _render
 
 from dashvo.camera.io import read_camera
 from dashvo.cli.main import main
@@ -97,11 +97,13 @@ def test_cli_too_few_views_and_mixed_sizes(tmp_path: Path, capsys) -> None:
 
 
 def _write_video(path: Path, frames: list[np.ndarray], fps: int = 10) -> None:
+    """Encode grayscale uint8 frames as an MPEG-4 video (PyAV)."""
     import av
 
     with av.open(str(path), "w") as container:
         stream = container.add_stream("mpeg4", rate=fps)
-        stream.width, stream.height, stream.pix_fmt = W, H, "yuv420p"
+        stream.height, stream.width = frames[0].shape[:2]
+        stream.pix_fmt = "yuv420p"
         stream.bit_rate = 8_000_000
         for img in frames:
             rgb = np.repeat(img[:, :, None], 3, axis=2)

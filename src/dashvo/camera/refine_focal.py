@@ -15,7 +15,7 @@ camera" function (e.g. one that runs the full VO pipeline) can be plugged into `
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 
 import cv2
@@ -335,3 +335,36 @@ def refine_focal(turn_of: TurnFunction, cam: CameraModel, target_deg: float,
     s = a if abs(fa) < abs(fb) else b
     return FocalRefinement(s, cam, scale_focal(cam, s), turn1, cache[s] + target_deg, target_deg,
                            evals)
+
+
+def segment_frames(frames: Iterable, t_from: float = 0.0,
+                   t_to: float | None = None) -> Iterator:
+    """The `Frame`s (dashvo.input) of `frames` with t_from <= time <= t_to (seconds)."""
+    for f in frames:
+        if f.time < t_from - 1e-9:
+            continue
+        if t_to is not None and f.time > t_to + 1e-9:
+            break
+        yield f
+
+
+@dataclass
+class PipelineTurn:
+    """TurnFunction that runs dashvo.pipeline.VisualOdometry over stored frames per guess.
+
+    Costs a full tracking run per focal guess and keeps the segment's frames in memory;
+    the pipeline's own motion heuristics (sideways translation -> 0, rotation limit) apply.
+    """
+
+    frames: list  # dashvo.input.Frame, at the camera's size
+    config: object  # dashvo.config.Config
+    fps: float | None = None
+
+    def __call__(self, cam: CameraModel) -> float:
+        from dashvo.pipeline import VisualOdometry
+
+        cv2.setRNGSeed(0)
+        vo = VisualOdometry(cam, self.config, fps=self.fps)
+        for f in self.frames:
+            vo.process(f)
+        return turn_from_poses([rec.pose for rec in vo.finish()])

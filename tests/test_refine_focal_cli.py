@@ -1,0 +1,72 @@
+"""`dashvo refine-focal` end to end on a rendered 90 degree turn encoded as a video."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_calibrate_cli import _write_video
+from test_refine_focal import F_TRUE, K_TRUE, H, W, _texture, render_room, turn_path
+
+from dashvo.camera.io import read_camera, write_camera
+from dashvo.camera.model import CameraModel
+from dashvo.cli.main import main
+
+
+@pytest.fixture(scope="module")
+def turn_video(tmp_path_factory) -> Path:
+    """31 frames at 10 fps: forward 9.4 m while yawing 90 deg right (3 deg a frame)."""
+    tex = _texture(np.random.default_rng(4))
+    frames = [render_room(R, p, tex, ss=1) for R, p in turn_path(31)]
+    path = tmp_path_factory.mktemp("turn") / "turn.mp4"
+    _write_video(path, frames, fps=10)
+    return path
+
+
+def _wrong_camera(folder: Path, scale: float = 1.1, **extra) -> Path:
+    K = K_TRUE.copy()
+    K[0, 0] *= scale
+    K[1, 1] *= scale
+    path = folder / "camera.yaml"
+    write_camera(path, CameraModel(K, W, H), extra or None)
+    return path
+
+
+def test_cli_geometry_recovers_focal(turn_video: Path, tmp_path: Path, capsys) -> None:
+    cam = _wrong_camera(tmp_path)
+    out = tmp_path / "refined.yaml"
+    args = ["refine-focal", str(turn_video), "--camera", str(cam), "--turn-deg", "90",
+            "--out", str(out), "--estimator", "geometry"]
+    assert main(args) == 0
+    text = capsys.readouterr().out
+    assert "before" in text and "after" in text and "fx 330.00 ->" in text
+    refined = read_camera(out)
+    assert abs(refined.fx / F_TRUE - 1) < 0.02 and abs(refined.fy / F_TRUE - 1) < 0.02
+    assert (refined.cx, refined.cy) == (K_TRUE[0, 2], K_TRUE[1, 2])
+    assert main(args) == 2 and "--overwrite" in capsys.readouterr().err
+
+
+def test_cli_pipeline_estimator_on_half_the_turn(turn_video: Path, tmp_path: Path,
+                                                 capsys) -> None:
+    cam = _wrong_camera(tmp_path, 0.9)
+    out = tmp_path / "refined.yaml"
+    rc = main(["refine-focal", str(turn_video), "--camera", str(cam), "--turn-deg", "45",
+               "--to", "1.5", "--out", str(out)])
+    assert rc == 0, capsys.readouterr().err
+    assert abs(read_camera(out).fx / F_TRUE - 1) < 0.02
+
+
+def test_cli_bad_input_exits_2(turn_video: Path, tmp_path: Path, capsys) -> None:
+    cam = _wrong_camera(tmp_path)
+    base = ["refine-focal", str(turn_video), "--camera", str(cam), "--out",
+            str(tmp_path / "r.yaml")]
+    assert main(base + ["--turn-deg", "90", "--from", "2", "--to", "1"]) == 2
+    assert "--to" in capsys.readouterr().err
+    assert main(base + ["--turn-deg", "-5", "--estimator", "geometry"]) == 2
+    assert "--turn-deg" in capsys.readouterr().err
+    fish = _wrong_camera(tmp_path, distortion_model="fisheye")
+    assert main(["refine-focal", str(turn_video), "--camera", str(fish), "--turn-deg", "90",
+                 "--out", str(tmp_path / "r.yaml")]) == 2
+    assert "fisheye" in capsys.readouterr().err
+    assert not (tmp_path / "r.yaml").exists()
