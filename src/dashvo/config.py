@@ -79,6 +79,7 @@ class MotionConfig:
     sideways_ratio: float = 2.0  # |tx| > ratio * |tz|: sideways, translation set to zero
     allow_reverse: bool = False  # accept backward translation (else flipped to forward)
     max_rotation_deg: float = 30.0  # rotation larger than this between estimates: rejected
+    threaded: bool = True  # estimate on a worker thread while the next window is tracked
 
 
 @dataclass

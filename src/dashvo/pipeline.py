@@ -9,6 +9,7 @@
 from __future__ import annotations
 
 import time
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -22,6 +23,11 @@ from dashvo.motion.essential import MotionEstimate, estimate_motion
 from dashvo.trajectory.integrate import PoseIntegrator, PoseRecord
 
 
+def _timed_estimate(*args) -> tuple[MotionEstimate, float]:
+    t = time.perf_counter()
+    return estimate_motion(*args), time.perf_counter() - t
+
+
 class SpeedSource(Protocol):
     """Anything that gives a forward speed per frame (visual speedometry, GPS, ...)."""
 
@@ -31,14 +37,13 @@ class SpeedSource(Protocol):
 
 @dataclass
 class FrameResult:
-    """What `process` returns for one frame. `pose` is the latest keyframe pose (4x4): frames
-    between keyframes get interpolated poses only in `finish()`."""
+    """What `process` returns for one frame. `pose` is the latest resolved keyframe pose (4x4);
+    final, interpolated poses for every frame come from `finish()`."""
 
     frame: int
     time: float
     pose: np.ndarray
     stats: TrackStats
-    motion: MotionEstimate | None = None
 
 
 @dataclass
@@ -57,8 +62,9 @@ class StageTimes:
 
     track: float = 0.0
     detect: float = 0.0
-    motion: float = 0.0
+    motion: float = 0.0  # essential matrix + refinement, on whichever thread ran it
     speed: float = 0.0
+    motion_wait: float = 0.0  # time the tracking thread waited for the motion worker
     frames: int = 0
     extra: dict = field(default_factory=dict)
 
@@ -82,6 +88,12 @@ class VisualOdometry:
         self._last_time: float | None = None
         self._frames_in_window = 0
         self.max_live = 0
+        self.last_motion: MotionEstimate | None = None
+        self._pending_motion: tuple | None = None
+        # OpenCV releases the GIL: the essential matrix of one window is computed on a second
+        # core while the next window's frames are tracked.
+        self._executor = (ThreadPoolExecutor(1, thread_name_prefix="dashvo-motion")
+                          if config.motion.threaded else None)
 
     def process(self, frame: Frame) -> FrameResult:
         """Run all stages on the next frame (frames must come in order)."""
@@ -103,27 +115,45 @@ class VisualOdometry:
         self.integrator.add_frame(rec)
         if frame.index > 0 or self._frames_in_window:
             self._frames_in_window += 1
-        motion = None
         if self._frames_in_window >= self.interval:
-            tm = time.perf_counter()
-            motion = self._keyframe(rec)
-            self.times.motion += time.perf_counter() - tm
+            self._keyframe(rec)
         self.times.frames += 1
-        return FrameResult(frame.index, frame.time, self.integrator.pose.copy(), stats, motion)
+        return FrameResult(frame.index, frame.time, self.integrator.pose.copy(), stats)
 
-    def _keyframe(self, rec: PoseRecord) -> MotionEstimate:
+    def _keyframe(self, rec: PoseRecord) -> None:
+        """Close a window: estimate its motion (on the worker thread when threaded)."""
         n = self._frames_in_window
         _, p0, p1 = self.tracker.correspondences(n)
         if self.camera.has_distortion:
             p0, p1 = self.camera.undistort_points(p0), self.camera.undistort_points(p1)
-        m = estimate_motion(p0, p1, self.camera.K, self.cfg.motion)
+        distance = self._window_distance
+        self._window_distance = 0.0
+        self._frames_in_window = 0
+        self._resolve()  # windows are applied in order
+        args = (p0, p1, self.camera.K, self.cfg.motion)
+        if self._executor is not None:
+            job = self._executor.submit(_timed_estimate, *args)
+        else:
+            job = _timed_estimate(*args)
+        self._pending_motion = (job, rec, distance)
+
+    def _resolve(self) -> MotionEstimate | None:
+        """Apply the motion of the last closed window to the trajectory."""
+        if self._pending_motion is None:
+            return None
+        job, rec, distance = self._pending_motion
+        self._pending_motion = None
+        tm = time.perf_counter()
+        m, seconds = job.result() if isinstance(job, Future) else job
+        self.times.motion_wait += time.perf_counter() - tm
+        self.times.motion += seconds
         self.motion_counts[m.status] = self.motion_counts.get(m.status, 0) + 1
         rec.inlier_ratio = m.inlier_ratio
         if m.moved:
-            self.integrator.add_motion(m.R, m.direction, self._window_distance)
+            self.integrator.add_motion(m.R, m.direction, distance, rec.frame)
             self._end_gap(rec)
         else:
-            self.integrator.hold()
+            self.integrator.hold(rec.frame)
             if m.status in ("few", "failed", "rejected"):
                 rec.state = "lost"
                 if self._lost_since is None:
@@ -131,8 +161,7 @@ class VisualOdometry:
             else:
                 rec.state = m.status
                 self._end_gap(rec)
-        self._window_distance = 0.0
-        self._frames_in_window = 0
+        self.last_motion = m
         return m
 
     def _end_gap(self, rec: PoseRecord) -> None:
@@ -146,6 +175,10 @@ class VisualOdometry:
         its own estimate so that the final frames do not hold a stale pose."""
         if self._frames_in_window > 0 and self.integrator._pending:
             self._keyframe(self.integrator._pending[-1])
+        self._resolve()
+        if self._executor is not None:
+            self._executor.shutdown()
+            self._executor = None
         if self._lost_since is not None:
             last = self.integrator._pending[-1] if self.integrator._pending else (
                 self.integrator.records[-1])

@@ -107,7 +107,8 @@ def run_pipeline(input_path: str | Path, config: Config, camera_file: str | Path
     if not vo.motion_counts.get("ok"):
         warnings.append("no motion could be estimated: the trajectory stays at the start")
     t = vo.times
-    stage = {"track": t.track, "detect": t.detect, "motion": t.motion, "speed": t.speed}
+    stage = {"track": t.track, "detect": t.detect, "motion": t.motion,
+             "motion_wait": t.motion_wait, "speed": t.speed}
     return RunResult(source, cam, config, records, vo.gaps, dict(vo.motion_counts), stage, wall,
                      vo.max_live, vo.interval, warnings)
 

@@ -38,28 +38,34 @@ class PoseIntegrator:
         rec.pose = self.pose.copy()
         self._pending.append(rec)
 
-    def add_motion(self, R_rel: np.ndarray, direction: np.ndarray, distance: float) -> None:
-        """Close a window at the last added frame: pose <- pose . [R_rel | direction*distance]."""
+    def add_motion(self, R_rel: np.ndarray, direction: np.ndarray, distance: float,
+                   end_frame: int | None = None) -> None:
+        """Close the window ending at `end_frame` (default: the last added frame):
+        pose <- pose . [R_rel | direction * distance]."""
         start = self.pose
         R = start[:3, :3]
         end = make_pose(R @ R_rel, start[:3, 3] + R @ (np.asarray(direction) * distance))
-        self._close(start, end)
+        self._close(start, end, end_frame)
 
-    def hold(self) -> None:
-        """Close a window without motion (lost or still)."""
-        self._close(self.pose, self.pose)
+    def hold(self, end_frame: int | None = None) -> None:
+        """Close the window ending at `end_frame` without motion (lost or still)."""
+        self._close(self.pose, self.pose, end_frame)
 
-    def _close(self, start: np.ndarray, end: np.ndarray) -> None:
-        if not self._pending:
+    def _close(self, start: np.ndarray, end: np.ndarray, end_frame: int | None) -> None:
+        if end_frame is None:
+            window, self._pending = self._pending, []
+        else:
+            k = next((i for i, r in enumerate(self._pending) if r.frame > end_frame),
+                     len(self._pending))
+            window, self._pending = self._pending[:k], self._pending[k:]
+        if not window:
             return
-        t0 = self.records[-1].time if self.records else self._pending[0].time
-        t1 = self._pending[-1].time
-        span = t1 - t0
-        for rec in self._pending:
+        t0 = self.records[-1].time if self.records else window[0].time
+        span = window[-1].time - t0
+        for rec in window:
             a = 1.0 if span <= 0 else (rec.time - t0) / span
             rec.pose = interpolate_pose(start, end, a) if a < 1.0 else end.copy()
-        self.records.extend(self._pending)
-        self._pending = []
+        self.records.extend(window)
         self.pose = end
 
     def finish(self) -> list[PoseRecord]:

@@ -1,0 +1,149 @@
+"""Throughput and memory of the pipeline against decoding alone, in the same run.
+
+    DASHVO_DATA=../shared/data python bench/throughput.py [--clip gopro/max-heromode.mp4]
+        [--repeat 10] [--rounds 3]
+
+Prints frames/s of (a) decoding alone and (b) the whole pipeline, their ratio (machines here are
+shared and noisy: the ratio is the figure to compare), seconds per stage, and the peak resident
+memory of a run on the clip and on the clip looped `--repeat` times, each in a fresh process.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+
+def looped_frames(path: Path, width: int, repeat: int):
+    """The clip's frames `repeat` times over, with times continuing across loops."""
+    from dashvo.input import Frame, open_source
+
+    src = open_source(path, width)
+    index, offset, last = 0, 0.0, 0.0
+    for _ in range(repeat):
+        for f in src:
+            last = f.time
+            yield Frame(index, offset + f.time, f.image)
+            index += 1
+        offset += last + 1.0 / (src.fps or 30.0)
+
+
+def decode_only(path: Path, width: int) -> tuple[int, float]:
+    from dashvo.input import open_source
+
+    t = time.perf_counter()
+    n = sum(1 for _ in open_source(path, width))
+    return n, time.perf_counter() - t
+
+
+def pipeline(path: Path, repeat: int, speed: bool = False, height: float = 1.5) -> dict:
+    from dashvo.config import load_config
+    from dashvo.input import open_source
+    from dashvo.pipeline import VisualOdometry
+    from dashvo.runner import resolve_camera
+
+    cfg = load_config()
+    src = open_source(path, cfg.input.process_width)
+    cam = resolve_camera(src, None, None).scaled(src.out_width, src.out_height)
+    meter = None
+    if speed:
+        from dashvo.speed import make_speedometer
+
+        cfg.speed.enabled = True
+        meter = make_speedometer(cam, cfg.speed, camera_height=height)
+    vo = VisualOdometry(cam, cfg, meter, src.fps)
+    t = time.perf_counter()
+    n = 0
+    for frame in looped_frames(path, cfg.input.process_width, repeat):
+        vo.process(frame)
+        n += 1
+    vo.finish()
+    wall = time.perf_counter() - t
+    st = vo.times
+    return {"frames": n, "seconds": wall, "track": st.track, "detect": st.detect,
+            "motion": st.motion, "motion_wait": st.motion_wait, "speed": st.speed,
+            "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+
+
+def child(args: argparse.Namespace) -> None:
+    print(json.dumps(pipeline(args.path, args.repeat, args.speed)))
+
+
+def run_child(path: Path, repeat: int, speed: bool = False) -> dict:
+    cmd = [sys.executable, __file__, "--child", "--clip", str(path), "--repeat", str(repeat)]
+    if speed:
+        cmd.append("--speed")
+    out = subprocess.run(cmd, capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--clip", default="gopro/max-heromode.mp4",
+                    help="path, absolute or under DASHVO_DATA")
+    ap.add_argument("--repeat", type=int, default=10, help="loops of the clip for memory")
+    ap.add_argument("--rounds", type=int, default=3, help="timed rounds (best is reported)")
+    ap.add_argument("--speed", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    path = Path(args.clip)
+    if not path.is_absolute() and not path.exists():
+        data = os.environ.get("DASHVO_DATA")
+        if not data:
+            sys.exit("set DASHVO_DATA to the shared data folder (or give an existing --clip)")
+        path = Path(data) / args.clip
+    args.path = path
+    if args.child:
+        child(args)
+        return
+
+    from dashvo.config import load_config
+
+    width = load_config().input.process_width
+    decode, full = [], []
+    for _ in range(args.rounds):  # interleaved, so both see the same machine load
+        n, s = decode_only(path, width)
+        decode.append(n / s)
+        full.append(run_child(path, 1))
+    best = max(full, key=lambda r: r["frames"] / r["seconds"])
+    dec_fps = max(decode)
+    fps = best["frames"] / best["seconds"]
+    print(f"clip: {path.name}, {best['frames']} frames, processed at {width} px width")
+    print(f"decode only     : {dec_fps:8.1f} frames/s")
+    print(f"whole pipeline  : {fps:8.1f} frames/s   (best of {args.rounds})")
+    print(f"ratio           : {fps / dec_fps:8.3f}  (pipeline / decode)")
+    per = {k: 1000 * best[k] / best["frames"]
+           for k in ("track", "detect", "motion", "motion_wait", "speed")}
+    main_thread = per["track"] + per["detect"] + per["motion_wait"] + per["speed"]
+    rest = 1000 * best["seconds"] / best["frames"] - main_thread
+    print("ms per frame    : " + ", ".join(f"{k} {v:.2f}" for k, v in per.items())
+          + f", decode+other {rest:.2f}")
+    print("                  (motion runs on a worker thread; motion_wait is what the main "
+          "thread spent waiting for it)")
+    try:
+        import dashvo.speed as speed_mod
+
+        has_speed = hasattr(speed_mod, "make_speedometer")
+    except ImportError:
+        has_speed = False
+    if has_speed:
+        with_speed = [run_child(path, 1, speed=True) for _ in range(args.rounds)]
+        bs = max(with_speed, key=lambda r: r["frames"] / r["seconds"])
+        ms_base = 1000 * best["seconds"] / best["frames"]
+        ms_speed = 1000 * bs["seconds"] / bs["frames"]
+        print(f"with speedometry: {bs['frames'] / bs['seconds']:8.1f} frames/s, "
+              f"speed stage {1000 * bs['speed'] / bs['frames']:.2f} ms/frame, "
+              f"+{100 * (ms_speed / ms_base - 1):.1f}% time per frame")
+    looped = run_child(path, args.repeat)
+    print(f"peak memory     : {best['peak_rss_mb']:8.1f} MB for {best['frames']} frames, "
+          f"{looped['peak_rss_mb']:.1f} MB for {looped['frames']} frames ({args.repeat}x looped)")
+
+
+if __name__ == "__main__":
+    main()
