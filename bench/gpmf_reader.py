@@ -1,6 +1,7 @@
 """Benchmark the GPMF reader on a one-hour track built from real samples.
 
-Builds two raw GPMF files in a temp folder and times `read_telemetry` on each (best of 3):
+Builds two raw GPMF files in a temp folder and times `read_telemetry` + the GPS track on each
+(best of 3; wall and process CPU time, the latter less sensitive to other load):
   - hero11: the HERO11 stream (GPS5 + GPS9, 2 payloads/s) repeated until it spans an hour;
   - max: the GoPro MAX payloads of max-heromode.mp4 (200 Hz ACCL/GYRO, 18 Hz GPS5, 30 Hz
     CORI/IORI/GRAV, 1 payload/s) repeated to 3600 payloads.
@@ -47,17 +48,18 @@ def main() -> int:
         return 2
     with tempfile.TemporaryDirectory() as td:
         for name, (path, span) in _build(data_dir, Path(td)).items():
-            best = float("inf")
+            best = cpu = float("inf")
             for _ in range(3):
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 tel = read_telemetry(path)
                 track = track_from_telemetry(tel, min_fix=0, max_dop=None)
                 best = min(best, time.perf_counter() - t0)
+                cpu = min(cpu, time.process_time() - c0)
             samples = sum(s.count for s in tel.streams.values())
             decoded = sum(len(s.values) for s in tel.streams.values() if s.values is not None)
             print(f"{name}: {path.stat().st_size / 1e6:.1f} MB, {span / 60:.0f} min, "
                   f"{tel.n_payloads} payloads, {len(track)} GPS points, {decoded} decoded "
-                  f"samples ({samples} in all streams): parse {best:.2f} s, "
+                  f"samples ({samples} in all streams): parse {best:.2f} s wall, {cpu:.2f} s CPU, "
                   f"{len(track) / best:,.0f} GPS points/s, {decoded / best:,.0f} samples/s")
     return 0
 

@@ -139,6 +139,9 @@ def assemble(payloads: list[Payload], source: str = "", keys=DEFAULT_KEYS,
     memo: dict = {}
     skipped: list[str] = []
     good: list[Payload] = []
+    counts: dict[tuple[str, str], list[int]] = {}  # samples, EMPT markers
+    order: list[tuple[str, str]] = []
+    stmp_min = float("inf")
     for p in payloads:
         pi = len(good)
         try:
@@ -154,10 +157,21 @@ def assemble(payloads: list[Payload], source: str = "", keys=DEFAULT_KEYS,
                 if dev_name not in devices:
                     devices.append(dev_name)
                 st = sticky[sid] = {}
-            # a new snapshot of the sticky values only when one of them changed
-            if any(st.get(k) is not v for k, v in local.items()):
-                st = sticky[sid] = {**st, **local}
-            chunks.setdefault(sid, []).append(_Chunk(pi, typ, size, rep, off, st, stmp, tsmp))
+                counts[sid] = [0, 0]
+                order.append(sid)
+            cnt = counts[sid]
+            cnt[0] += rep
+            if stmp is not None and stmp < stmp_min:
+                stmp_min = stmp
+            if local:
+                if "EMPT" in local:
+                    cnt[1] += local["EMPT"]
+                # a new snapshot of the sticky values only when one of them changed
+                if any(st.get(k) is not v for k, v in local.items()):
+                    st = sticky[sid] = {**st, **local}
+            if keys == "all" or key in keys:
+                chunks.setdefault(sid, []).append(
+                    _Chunk(pi, typ, size, rep, off, st, stmp, tsmp))
             if "GPSU" in st:
                 sticky[sid] = {k: v for k, v in st.items() if k != "GPSU"}
     payloads = good
@@ -165,21 +179,20 @@ def assemble(payloads: list[Payload], source: str = "", keys=DEFAULT_KEYS,
     times_known = bool(payloads) and all(p.t_in is not None for p in payloads)
     streams: dict[str, Stream] = {}
     warnings: list[str] = skipped
-    stamps = [c.stmp for chs in chunks.values() for c in chs if c.stmp is not None]
-    stmp0 = min(stamps) / 1e6 if stamps else 0.0
-    for (dev_name, key), chs in chunks.items():
+    stmp0 = stmp_min / 1e6 if stmp_min != float("inf") else 0.0
+    for sid in order:
+        dev_name, key = sid
         name = key if key not in streams else f"{key}@{dev_name}"
-        meta = chs[-1].meta
+        meta = sticky[sid]
         units = meta.get("SIUN") or meta.get("UNIT") or []
-        count = sum(c.repeat for c in chs)
-        s = Stream(key, dev_name, meta.get("STNM", ""), list(units), count,
+        s = Stream(key, dev_name, meta.get("STNM", ""), list(units), counts[sid][0],
                    orin=meta.get("ORIN"), orio=meta.get("ORIO"), mtrx=meta.get("MTRX"),
-                   empty_payloads=sum(c.meta.get("EMPT", 0) for c in chs))
+                   empty_payloads=counts[sid][1])
         streams[name] = s
-        if keys != "all" and key not in keys:
+        if sid not in chunks:
             continue
         try:
-            _decode(s, chs, bufs, payloads, times_known, timing, stmp0)
+            _decode(s, chunks[sid], bufs, payloads, times_known, timing, stmp0)
         except FormatError as exc:
             warnings.append(f"stream {name}: {exc}")
             s.values = None
