@@ -103,9 +103,9 @@ def detect_corners(gray: np.ndarray, board: Board,
                    method: str = "auto") -> tuple[np.ndarray | None, str]:
     """Find the board's inner corners in a grayscale uint8 image.
 
-    `method`: 'classic' (findChessboardCorners + cornerSubPix), 'sb' (findChessboardCornersSB,
-    sub-pixel by itself) or 'auto' (classic, then SB where classic fails). Images larger than
-    DETECT_MAX_SIDE are searched downscaled and refined at full size.
+    `method`: 'classic' (findChessboardCorners), 'sb' (findChessboardCornersSB) or 'auto'
+    (classic, then SB where classic fails); corners are then refined with cornerSubPix.
+    Images larger than DETECT_MAX_SIDE are searched downscaled and refined at full size.
     Returns ((N, 2) float32 corners or None, the method that found them or '').
     """
     if method not in DETECTORS:
@@ -122,9 +122,9 @@ def detect_corners(gray: np.ndarray, board: Board,
             continue
         if scale != 1.0:
             c = (c + 0.5) / scale - 0.5
-        if name == "classic" or scale != 1.0:
-            c = refine_corners(gray, c, board)
-        return c, name
+        # cornerSubPix with a window scaled to the squares, for SB corners too: on rendered
+        # boards it halves SB's focal error (see docs/calibration.md)
+        return refine_corners(gray, c, board), name
     return None, ""
 
 
