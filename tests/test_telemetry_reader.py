@@ -294,3 +294,26 @@ def test_raw_payload_from_sample_folder(data_dir):
     tel = read_telemetry(data_dir / "gopro" / "hero5.raw")
     assert tel.n_payloads == 1
     assert tel.streams["GPS5"].count == 18 and tel.streams["GYRO"].count == 399
+
+
+@pytest.mark.parametrize("name", ["hero11", "hero13", "hero05", "hero07"])
+def test_raw_file_times_follow_the_gps_clock(data_dir, name):
+    """Raw files: STMP-based (HERO11/13) or nominal-payload (HERO5/7) times run with the
+    GPS's own UTC clock: slope 1 within 0.2 %, typical residual below 0.06 s."""
+    tr = track_from_telemetry(read_telemetry(data_dir / "gpmf_streams" / f"{name}.bin"), 0, None)
+    slope, icpt = np.polyfit(tr.t, tr.utc, 1)
+    assert slope == pytest.approx(1.0, abs=2e-3)
+    assert np.median(np.abs(tr.utc - (slope * tr.t + icpt))) < 0.06
+
+
+def test_empt_marker_counted():
+    from dashvo.telemetry.streams import Payload
+
+    full = devc(accl_stream(np.ones((4, 3), int), 1, 4))
+    empty = devc(strm(item("TSMP", "L", struct.pack(">L", 4)), item("EMPT", "L",
+                      struct.pack(">L", 1)), item("ACCL", "s", b"", 6, 0)))
+    tel = assemble([Payload(full, 0, len(full), 0, 1), Payload(empty, 0, len(empty), 1, 2),
+                    Payload(full, 0, len(full), 2, 3)])
+    a = tel.streams["ACCL"]
+    assert a.count == 8 and a.empty_payloads == 1 and tel.warnings == []
+    assert a.values.shape == (8, 3) and np.all(np.diff(a.times) > 0)
