@@ -50,7 +50,9 @@ class DetectConfig:
 class TrackConfig:
     """Per-feature correlation-filter trackers with strikes."""
 
-    tracker: str = "mosse"  # "mosse" (batched correlation filters) or "opencv-mosse"
+    # "mosse": dashvo's batched MOSSE bank (predicts, sub-pixel, PSR); "opencv-mosse": one
+    # cv2.legacy.TrackerMOSSE per feature, as in the paper (no prediction, integer pixels)
+    tracker: str = "mosse"
     fallback: str = "medianflow"  # "medianflow" (forward-backward LK) or "none"
     patch_size: int = 32  # px, square correlation window (power of two is fastest)
     learning_rate: float = 0.125  # MOSSE filter update rate (Bolme et al.: 0.125)

@@ -17,6 +17,7 @@ import numpy as np
 from dashvo.config import DetectConfig, TrackConfig
 from dashvo.features.detect import make_grid, refill
 from dashvo.features.mosse import MosseBank
+from dashvo.features.opencv_trackers import OpenCVMosseBank
 
 _LK = dict(winSize=(21, 21), maxLevel=3,
            criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01))
@@ -50,7 +51,10 @@ class FeatureTracker:
         cap = detect.max_features
         self.cells = make_grid(width, height, detect.grid_rows, detect.grid_cols,
                                detect.fast_threshold, detect.cell_target, detect.border)
-        self.bank = MosseBank(cap, track.patch_size, track.learning_rate)
+        if track.tracker == "opencv-mosse":
+            self.bank = OpenCVMosseBank(cap, track.patch_size)
+        else:
+            self.bank = MosseBank(cap, track.patch_size, track.learning_rate)
         self.alive = np.zeros(cap, bool)
         self.active = np.zeros(cap, bool)
         self.pos = np.zeros((cap, 2), np.float32)
@@ -83,9 +87,9 @@ class FeatureTracker:
     def _track(self, image: np.ndarray, slots: np.ndarray, stats: TrackStats) -> None:
         t = self.tcfg
         old = self.pos[slots]
-        guess = old + self.vel[slots] if t.predict else old.copy()
-        if t.tracker == "opencv-mosse":
-            raise NotImplementedError  # pragma: no cover - reserved preset name
+        # OpenCV's trackers search around their last box: they cannot take a prediction.
+        predict = t.predict and t.tracker == "mosse"
+        guess = old + self.vel[slots] if predict else old.copy()
         shift, psr, spectra = self.bank.track(slots, image, guess, t.mosse_iterations)
         new = guess + shift
         ok = psr >= t.psr_threshold
@@ -117,7 +121,8 @@ class FeatureTracker:
         keep = ~dead
         relearn = keep & via_fallback
         update = keep & ok & ~via_fallback
-        self.bank.update(slots[update], spectra=spectra[update])
+        self.bank.update(slots[update], image, new[update],
+                         spectra=None if spectra is None else spectra[update])
         self.bank.init(slots[relearn], image, new[relearn])
         stats.tracked = int((ok & ~via_fallback).sum())
         stats.fallback = int(via_fallback.sum())
