@@ -1,0 +1,166 @@
+"""`synthesize`: build a drive and its world, render every frame, write the sequence."""
+
+from __future__ import annotations
+
+import math
+import multiprocessing as mp
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from dashvo.camera.model import CameraModel
+from dashvo.errors import ConfigError
+from dashvo.outputs import prepare_output_dir
+
+_WORKER: dict = {}  # scene and renderer handed to forked workers
+
+
+@dataclass
+class SynthResult:
+    """What `synthesize` wrote, with timings (seconds) and drive figures."""
+
+    out_dir: Path
+    frames: int
+    fps: float
+    path_length_m: float
+    scene_seconds: float
+    render_seconds: float
+    files: dict = field(default_factory=dict)
+
+    @property
+    def camera_file(self) -> Path:
+        return Path(self.files["camera"])
+
+
+def _check(duration: float, fps: float, width: int, height: int, video: bool) -> None:
+    if not (duration > 0 and math.isfinite(duration)):
+        raise ConfigError("--duration must be a positive number of seconds")
+    if duration * fps < 3:
+        raise ConfigError("a drive needs at least 3 frames: raise --duration or --fps")
+    if duration > 3600:
+        raise ConfigError("--duration is limited to 3600 s")
+    if not (0 < fps <= 240):
+        raise ConfigError("--fps must be between 0 and 240")
+    if width < 64 or height < 48 or width > 4096 or height > 4096:
+        raise ConfigError("--width/--height must be between 64x48 and 4096x4096")
+    if video and (width % 2 or height % 2):
+        raise ConfigError("--video needs an even width and height")
+
+
+def _render_chunk(args: tuple[int, int, str | None]) -> list[np.ndarray] | int:
+    start, stop, folder = args
+    r, poses = _WORKER["renderer"], _WORKER["poses"]
+    out = []
+    for i in range(start, stop):
+        img = r.render(poses[i], frame_seed=i)
+        if folder is None:
+            out.append(img)
+        else:
+            cv2.imwrite(os.path.join(folder, f"{i:06d}.png"), img,
+                        [cv2.IMWRITE_PNG_COMPRESSION, 1])
+    return out if folder is None else stop - start
+
+
+def synthesize(out_dir: str | os.PathLike, seed: int = 0, duration: float = 60.0,
+               fps: float = 20.0, width: int = 640, height: int = 360, video: bool = False,
+               overwrite: bool = False, hfov_deg: float = 70.0, cam_height: float = 1.5,
+               workers: int | None = None, noise_sigma: float = 1.0,
+               progress: Callable[[int, int], None] | None = None) -> SynthResult:
+    """Render a drive of `duration` s at `fps` into `out_dir`.
+
+    Writes image_0/NNNNNN.png (or drive.mp4 with `video`), poses.txt (KITTI, T_wc of the
+    camera, world = first camera frame), groundtruth.tum, times.txt, calib.txt, camera.yaml
+    and metadata.json. The same `seed` gives the same files.
+    """
+    from dashvo.synth.path import make_drive
+    from dashvo.synth.render import Renderer
+    from dashvo.synth.scene import build_scene
+    from dashvo.synth.writer import VideoWriter, write_side_files
+
+    _check(duration, fps, width, height, video)
+    out = prepare_output_dir(out_dir, overwrite)
+    t0 = time.perf_counter()
+    rng = np.random.default_rng(seed)
+    drive = make_drive(rng, duration, fps, height=cam_height)
+    scene = build_scene(rng, drive.road)
+    cam = CameraModel.from_fov(width, height, hfov_deg)
+    cam.source = f"dashvo synth (seed {seed})"
+    renderer = Renderer(scene, cam.K, width, height, cam_height, noise_sigma)
+    t1 = time.perf_counter()
+    n = len(drive.times)
+    n_workers = max(1, min(workers or (os.cpu_count() or 1), 8))
+    chunk = max(8, min(64, n // (4 * n_workers) + 1))
+    jobs = [(s, min(n, s + chunk)) for s in range(0, n, chunk)]
+    folder = None
+    vw = None
+    if video:
+        vw = VideoWriter(out / "drive.mp4", width, height, fps)
+    else:
+        folder = out / "image_0"
+        folder.mkdir(exist_ok=True)
+    _WORKER.update(renderer=renderer, poses=drive.poses)
+    done = 0
+    ok = False
+    try:
+        tasks = [(a, b, None if folder is None else str(folder)) for a, b in jobs]
+        if n_workers > 1 and "fork" in mp.get_all_start_methods():
+            with mp.get_context("fork").Pool(n_workers) as pool:
+                for res in pool.imap(_render_chunk, tasks):
+                    done = _consume(res, vw, done, n, progress)
+        else:
+            for task in tasks:
+                done = _consume(_render_chunk(task), vw, done, n, progress)
+        ok = True
+    finally:
+        _WORKER.clear()
+        if vw is not None:
+            vw.close(ok)
+    t2 = time.perf_counter()
+    pos = drive.poses[:, :3, 3]
+    length = float(np.linalg.norm(np.diff(pos, axis=0), axis=1).sum())
+    meta = {
+        "generator": "dashvo synth",
+        "seed": seed,
+        "frames": n,
+        "fps": fps,
+        "duration_s": float(drive.times[-1]),
+        "width": width,
+        "height": height,
+        "hfov_deg": hfov_deg,
+        "camera_height_m": cam_height,
+        "camera_pitch_deg": 0.0,
+        "camera_roll_deg": 0.0,
+        "ground_plane": "y = +camera_height_m in the world frame (x right, y down, z forward)",
+        "world_frame": "first camera frame",
+        "path_length_m": round(length, 3),
+        "speed_mps": {"min": round(float(drive.speeds.min()), 3),
+                      "max": round(float(drive.speeds.max()), 3),
+                      "mean": round(float(drive.speeds.mean()), 3)},
+        "lane_offset_m": drive.lane_offset,
+        "surfaces": {"walls": len(scene.walls), "bands": scene.band_names},
+        "ground_texel_m": scene.ground_texel,
+        "output": "drive.mp4" if video else "image_0/",
+        "scene_seconds": round(t1 - t0, 3),
+        "render_seconds": round(t2 - t1, 3),
+        "workers": n_workers,
+    }
+    files = write_side_files(out, drive.times, drive.poses, cam, meta)
+    files["video" if video else "images"] = str(out / "drive.mp4") if video else str(folder)
+    return SynthResult(out, n, fps, length, t1 - t0, t2 - t1, files)
+
+
+def _consume(res, vw, done: int, n: int, progress) -> int:
+    if isinstance(res, int):
+        done += res
+    else:
+        for img in res:
+            vw.write(img)
+        done += len(res)
+    if progress is not None:
+        progress(done, n)
+    return done
