@@ -37,7 +37,8 @@ class RunResult:
     max_live: int
     interval: int = 1
     warnings: list[str] = field(default_factory=list)
-    unit: str = "unit-free"
+    speedometer: SpeedSource | None = None
+    unit: str = "unit-free"  # "m" when metric speedometry ran
 
     @property
     def positions(self) -> np.ndarray:
@@ -109,8 +110,13 @@ def run_pipeline(input_path: str | Path, config: Config, camera_file: str | Path
     t = vo.times
     stage = {"track": t.track, "detect": t.detect, "motion": t.motion,
              "motion_wait": t.motion_wait, "speed": t.speed}
+    if getattr(source, "truncated", False):
+        warnings.append(f"{input_path}: decoding stopped at frame {n} (damaged data after it)")
+    unit = "unit-free"
+    if speed is not None and not getattr(speed, "unit_free", True):
+        unit = "m"
     return RunResult(source, cam, config, records, vo.gaps, dict(vo.motion_counts), stage, wall,
-                     vo.max_live, vo.interval, warnings)
+                     vo.max_live, vo.interval, warnings, speed, unit)
 
 
 def summary_dict(result: RunResult) -> dict:

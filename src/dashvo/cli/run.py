@@ -42,7 +42,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from dashvo.config import load_config
-    from dashvo.errors import ConfigError
+    from dashvo.errors import ConfigError, InputError
     from dashvo.outputs import prepare_output_dir
     from dashvo.report.summary import write_run_outputs
     from dashvo.runner import run_pipeline
@@ -54,30 +54,162 @@ def run(args: argparse.Namespace) -> int:
         if args.max_frames < 1:
             raise ConfigError("--max-frames must be at least 1")
         cfg.input.max_frames = args.max_frames
+    if args.camera_height is not None and args.camera_height <= 0:
+        raise ConfigError("--camera-height must be a positive number of metres")
     inp = Path(args.input)
     out = Path(args.out) if args.out else Path.cwd() / f"{inp.stem or inp.name}-dashvo"
-    # Refuse a used output folder before spending time on the run; create it only at the end.
+    # Refuse a used output folder, or a missing reference, before spending time on the run.
     if out.exists():
         prepare_output_dir(out, args.overwrite)
+    for name, value in (("--ground-truth", args.ground_truth), ("--gps", args.gps)):
+        if value and value != "auto" and not Path(value).is_file():
+            raise InputError(f"{name} file {value} not found")
+    speed_factory = _speed_factory(args, cfg)
     update, close = make_progress(inp.name, args.quiet)
     try:
-        result = run_pipeline(inp, cfg, args.camera, args.fov, args.fps, progress=update)
+        result = run_pipeline(inp, cfg, args.camera, args.fov, args.fps,
+                              speed_factory=speed_factory, progress=update)
     finally:
         close()
     prepare_output_dir(out, overwrite=True)
-    files = write_run_outputs(result, out)
+    extra: dict = {}
+    speed_files = _speed_outputs(result, out, extra)
+    _ground_truth(args, result, out, extra)
+    _gps_check(args, result, out, extra)
+    files = write_run_outputs(result, out, extra)
+    files.update(speed_files)
     if not args.quiet:
-        _report(result, files, out)
+        _report(result, files, out, extra)
     for w in result.warnings:
         print(f"warning: {w}", file=sys.stderr)
     return 0
 
 
-def _report(result, files, out: Path) -> None:
+def _speed_factory(args: argparse.Namespace, cfg):
+    """The speedometry stage's constructor when it is on, else None."""
+    on = args.speedometry == "on" or (args.speedometry == "auto" and (
+        args.camera_height is not None or cfg.speed.enabled))
+    if not on:
+        return None
+    cfg.speed.enabled = True
+
+    def factory(camera):
+        from dashvo.speed import make_speedometer
+
+        return make_speedometer(camera, cfg.speed, args.camera_height, args.camera_pitch)
+
+    return factory
+
+
+def _speed_samples(result) -> list | None:
+    meter = result.speedometer
+    if meter is None:
+        return None
+    return meter.finish() if hasattr(meter, "finish") else None
+
+
+def _speed_outputs(result, out: Path, extra: dict) -> dict:
+    """speed.csv, speed.png and the summary's speed section (reference curves added later)."""
+    samples = _speed_samples(result)
+    result.speed_samples = samples
+    if not samples:
+        return {}
+    from dashvo.speed import speed_summary, write_speed_csv
+
+    meter = result.speedometer
+    extra["speed"] = speed_summary(samples, meter.unit_free, meter.describe())
+    return {"speed_csv": write_speed_csv(out / "speed.csv", samples)}
+
+
+def _plot_speed(result, out: Path, reference=None, label: str = "reference") -> Path | None:
+    samples = getattr(result, "speed_samples", None)
+    if not samples:
+        return None
+    from dashvo.speed import plot_speed
+
+    unit = "m/s" if not result.speedometer.unit_free else "camera heights/s"
+    return plot_speed(out / "speed.png", samples, reference, unit=unit, reference_label=label)
+
+
+def _ground_truth(args: argparse.Namespace, result, out: Path, extra: dict) -> None:
+    """Evaluate against --ground-truth, or the poses.txt a KITTI sequence brings along."""
+    import numpy as np
+
+    ref = args.ground_truth or result.source.ground_truth
+    if ref is None:
+        _plot_speed(result, out)
+        return
+    from dashvo.evaluation.report import evaluate_against_reference
+
+    poses = np.array([r.pose for r in result.records])
+    times = result.times
+    ids = np.array([r.frame for r in result.records])
+    align = "sim3" if result.unit == "unit-free" else "se3"
+    report = evaluate_against_reference(times, poses, ref, out / "evaluation", align=align,
+                                        est_frame_ids=ids)
+    report["reference"] = str(ref)
+    report["reference_source"] = "--ground-truth" if args.ground_truth else "sequence poses.txt"
+    extra["evaluation"] = report
+    samples = getattr(result, "speed_samples", None)
+    if samples:
+        from dashvo.speed import compare_speed, reference_speed_from_poses
+        from dashvo.trajectory.readers import read_trajectory
+
+        gt = read_trajectory(ref)
+        gt_times = gt.times if gt.times is not None else times[: len(gt.poses)]
+        rt, rv = reference_speed_from_poses(gt_times, gt.poses)
+        extra["speed"]["vs_ground_truth"] = compare_speed(samples, rt, rv)
+        _plot_speed(result, out, (rt, rv), "ground truth")
+    else:
+        _plot_speed(result, out)
+
+
+def _gps_check(args: argparse.Namespace, result, out: Path, extra: dict) -> None:
+    """--gps auto|FILE: distance of the path from the GPS track, heading against the IMU."""
+    if not args.gps:
+        return
+    import numpy as np
+
+    from dashvo.errors import DashvoError
+    from dashvo.telemetry.check import run_gps_check
+
+    source = args.input if args.gps == "auto" else args.gps
+    samples = getattr(result, "speed_samples", None)
+    speed = np.array([s.smoothed for s in samples]) if samples else None
+    try:
+        check = run_gps_check(source, result.times, result.positions,
+                              rotations=np.array([r.pose[:3, :3] for r in result.records]),
+                              visual_speed=speed, video=args.input, out_dir=out)
+    except DashvoError as exc:
+        result.warnings.append(f"GPS check skipped: {exc}")
+        extra["gps"] = {"skipped": str(exc)}
+        return
+    result.warnings.extend(check.get("warnings", []))
+    extra["gps"] = check["gps"]
+    if check.get("rotation"):
+        extra["rotation_check"] = check["rotation"]
+
+
+def _report(result, files, out: Path, extra: dict) -> None:
     s = result
     gaps = f", {len(s.gaps)} tracking gap(s)" if s.gaps else ""
     print(f"{Path(s.source.path).name}: {len(s.records)} frames at {s.processing_fps:.1f} fps"
           f"{gaps}")
     print(f"path length {s.path_length:.2f} {s.unit}; motion estimates {s.motion_counts}")
     print(f"camera: {s.camera.source}")
-    print(f"outputs in {out}: " + ", ".join(p.name for p in files.values()))
+    if "speed" in extra:
+        sp = extra["speed"]
+        print(f"speed: mean {sp['mean_speed']:.2f}, max {sp['max_speed']:.2f} {sp['unit']}")
+    ev = extra.get("evaluation")
+    if ev:
+        ate = ev["ate_m"]
+        kitti = ev.get("kitti") or {}
+        t_err = kitti.get("t_err_pct")
+        print(f"vs ground truth ({ev['align']}-aligned): ATE rmse {ate['rmse']:.3f}, max "
+              f"{ate['max']:.3f}; sim3 scale {ev['sim3_scale']:.3f}"
+              + (f"; KITTI t_err {t_err:.2f}%" if t_err == t_err and t_err is not None else ""))
+    gps = extra.get("gps")
+    if gps and "rms_m" in gps:
+        print(f"vs GPS: RMS {gps['rms_m']:.2f} m, max {gps['max_m']:.2f} m, scale "
+              f"{gps['scale']:.3f}, path length ratio {gps['path_length_ratio']:.3f}")
+    print(f"outputs in {out}: " + ", ".join(sorted(p.name for p in out.iterdir())))

@@ -50,6 +50,7 @@ class FrameSource:
         self.out_width, self.out_height = processing_size(width, height, max_width)
         self.camera: CameraModel | None = None  # a camera that comes with the input (KITTI)
         self.ground_truth: Path | None = None  # poses.txt that comes with a KITTI sequence
+        self.truncated = False  # set when decoding stopped early at damaged data
 
     @property
     def frame_count(self) -> int | None:
@@ -138,7 +139,7 @@ class VideoSource(FrameSource):
             except av.error.FFmpegError as exc:
                 if index == 0:
                     raise InputError(f"{self.path}: no frame could be decoded ({exc})") from exc
-                # A damaged tail: stop at the last good frame.
+                self.truncated = True  # a damaged tail: stop at the last good frame
                 return
 
 
