@@ -1,0 +1,57 @@
+"""`dashvo run` with its optional stages: GPS verification, ground truth, speedometry."""
+
+import json
+
+import pytest
+
+from dashvo.cli.main import main
+
+
+def _summary(out):
+    return json.loads((out / "summary.json").read_text())
+
+
+def test_gps_auto_writes_report_and_overlay(data_dir, tmp_path):
+    out = tmp_path / "gopro"
+    assert main(["run", str(data_dir / "gopro/max-heromode.mp4"), "--out", str(out), "-q",
+                 "--gps", "auto"]) == 0
+    gps = _summary(out)["gps"]
+    for key in ("rms_m", "max_m", "path_length_ratio", "scale", "n_associated"):
+        assert key in gps
+    # ~14 m walk: a VO path that goes the right way stays within a metre of the GPS
+    assert gps["rms_m"] < 1.0 and gps["n_associated"] > 250
+    for name in ("gps_overlay.png", "trajectory_geo.gpx", "trajectory_geo.geojson"):
+        assert (out / name).stat().st_size > 100
+    assert "rotation_check" in _summary(out)
+
+
+def test_gps_auto_without_gps_track_warns_and_still_runs(data_dir, tmp_path, capsys):
+    out = tmp_path / "dash"
+    assert main(["run", str(data_dir / "dashcam/solidWhiteRight.mp4"), "--out", str(out), "-q",
+                 "--gps", "auto"]) == 0
+    assert "no GoPro GPMF" in capsys.readouterr().err
+    assert "skipped" in _summary(out)["gps"]
+    assert (out / "trajectory.tum").exists()
+
+
+def test_kitti_sequence_is_evaluated_against_its_poses(data_dir, tmp_path):
+    out = tmp_path / "kitti"
+    assert main(["run", str(data_dir / "kitti/snippet_a"), "--out", str(out), "-q"]) == 0
+    ev = _summary(out)["evaluation"]
+    assert ev["reference_source"] == "sequence poses.txt" and ev["align"] == "sim3"
+    assert ev["pairs"] == 51
+    assert ev["ate_m"]["rmse"] < 0.01 * 60
+    assert (out / "evaluation").is_dir() and any((out / "evaluation").glob("*.png"))
+
+
+def test_missing_ground_truth_file_fails_before_the_run(data_dir, tmp_path, capsys):
+    code = main(["run", str(data_dir / "kitti/snippet_a"), "--out", str(tmp_path / "o"),
+                 "--ground-truth", str(tmp_path / "none.txt")])
+    assert code == 2 and "not found" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("height", ["0", "-1"])
+def test_camera_height_must_be_positive(data_dir, tmp_path, height):
+    assert main(["run", str(data_dir / "kitti/snippet_a"), "--out", str(tmp_path / "o"),
+                 "--camera-height", height]) == 2
