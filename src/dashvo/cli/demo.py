@@ -1,0 +1,76 @@
+"""`dashvo demo`: render a synthetic drive, run the odometry on it, evaluate the result."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+DEFAULT_OUT = "dashvo-demo"
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "demo", help="synthetic drive -> dashvo run -> evaluation against exact ground truth",
+        description="Render a synthetic drive with exact poses (dashvo synth), estimate its "
+                    "trajectory (dashvo run) and compare the two (dashvo evaluate). Prints the "
+                    "errors and where the plots are.")
+    p.add_argument("--out", default=DEFAULT_OUT, metavar="DIR",
+                   help=f"output folder (default ./{DEFAULT_OUT}); must be empty or new")
+    p.add_argument("--overwrite", action="store_true", help="replace files in a non-empty --out")
+    p.add_argument("--seed", type=int, default=0, help="seed of the drive (default 0)")
+    p.add_argument("--duration", type=float, default=30.0, metavar="S",
+                   help="length of the drive, s (default 30)")
+    p.add_argument("--fps", type=float, default=20.0, help="frame rate (default 20)")
+    p.add_argument("--relative-scale", action="store_true",
+                   help="do not give the run the camera height (no metric speedometry)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import json
+
+    from dashvo.cli.evaluate import format_table
+    from dashvo.cli.main import main
+    from dashvo.errors import DashvoError
+    from dashvo.evaluation.report import EvalOptions, evaluate_files, write_plots
+    from dashvo.outputs import prepare_output_dir, write_text_atomic
+    from dashvo.synth.generate import synthesize
+
+    out = prepare_output_dir(Path(args.out), args.overwrite)
+    seq, run_dir, ev_dir = out / "sequence", out / "run", out / "evaluation"
+    print(f"demo: rendering a {args.duration:g} s drive (seed {args.seed}) ...", flush=True)
+    syn = synthesize(seq, seed=args.seed, duration=args.duration, fps=args.fps,
+                     overwrite=args.overwrite)
+    meta = json.loads(Path(syn.files["metadata"]).read_text(encoding="utf-8"))
+    print(f"  {syn.frames} frames, path {syn.path_length_m:.0f} m, rendered in "
+          f"{syn.scene_seconds + syn.render_seconds:.1f} s -> {seq}")
+    argv = ["run", str(seq), "--out", str(run_dir), "--quiet", "--camera", str(syn.camera_file)]
+    if not args.relative_scale:
+        argv += ["--camera-height", f"{meta['camera_height_m']:g}"]
+    if args.overwrite:
+        argv.append("--overwrite")
+    print("demo: dashvo " + " ".join(argv), flush=True)
+    rc = main(argv)
+    if rc != 0:
+        raise DashvoError(f"dashvo run failed on the synthetic drive (exit {rc})")
+    est = run_dir / "trajectory.csv"
+    if not est.is_file():
+        raise DashvoError(f"dashvo run wrote no {est}")
+    ref = seq / "poses.txt"
+    result = evaluate_files(est, ref, EvalOptions(align="sim3"))
+    write_plots(result, ev_dir)
+    d = result.to_dict()
+    metric = evaluate_files(est, ref, EvalOptions(align="se3")).to_dict()
+    d["se3"] = {"ate_m": metric["ate_m"], "kitti": metric["kitti"]}
+    write_text_atomic(ev_dir / "evaluation.json", json.dumps(d, indent=2) + "\n")
+    print()
+    print(format_table(d))
+    print()
+    scale_note = ("metric scale from the camera height" if not args.relative_scale
+                  else "relative scale")
+    print(f"without scale correction (se3, {scale_note}): ATE rmse "
+          f"{metric['ate_m']['rmse']:.3f} m, KITTI t_err "
+          f"{metric['kitti']['t_err_pct']:.2f} %")
+    print(f"results: {ev_dir / 'evaluation.json'}")
+    print(f"run outputs: {run_dir}")
+    return 0
