@@ -71,6 +71,16 @@ def test_files_agree(drive_dir):
     assert frames[0].image.std() > 20  # textured, not blank
 
 
+def test_texture_gives_corners(drive_dir):
+    """FAST finds plenty of corners on the road (bottom) and on the buildings (top)."""
+    fast = cv2.FastFeatureDetector_create(20)
+    for i in (0, 20, 39):
+        img = cv2.imread(str(drive_dir / "image_0" / f"{i:06d}.png"), cv2.IMREAD_GRAYSCALE)
+        pts = np.array([k.pt for k in fast.detect(img)])
+        assert (pts[:, 1] > 200).sum() > 80, i  # road, kerbs, sidewalk
+        assert (pts[:, 1] < 170).sum() > 80, i  # facades, trees
+
+
 def _project(K, T_wc, pts):
     T_cw = np.linalg.inv(T_wc)
     pc = pts @ T_cw[:3, :3].T + T_cw[:3, 3]

@@ -233,15 +233,22 @@ class Renderer:
         g = []
         for i in range(0, 12, 4):
             tab = np.ascontiguousarray(np.stack(planes[i:i + 4], -1).astype(np.float32))
-            got = cv2.remap(tab, kx, ky, cv2.INTER_NEAREST)
-            g += [got[..., j] for j in range(4)]
-        row = np.clip(g[2] + g[3] * v, g[4], g[5])
+            g += list(cv2.split(cv2.remap(tab, kx, ky, cv2.INTER_NEAREST)))
+        row = g[3]
+        row *= v
+        row += g[2]
+        np.clip(row, g[4], g[5], out=row)
+        row += 0.5
         out = []
         for mx, sl in ((g[0], g[6]), (g[1], g[7])):
-            my = (row + 0.5) * sl - 0.5 + PAD
+            my = row * sl
+            my += PAD - 0.5
             out.append(cv2.remap(m.atlas, mx, my, cv2.INTER_LINEAR,
                                  borderMode=cv2.BORDER_REPLICATE).astype(np.float32))
-        val = out[0] + g[8] * (out[1] - out[0])
-        val = val * g[9] + g[10]
-        band_img = img[r0:r1]
-        band_img[hit] = val[hit]
+        val = out[1]
+        val -= out[0]
+        val *= g[8]
+        val += out[0]
+        val *= g[9]
+        val += g[10]
+        np.copyto(img[r0:r1], val, where=hit)
