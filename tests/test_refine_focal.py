@@ -105,7 +105,7 @@ def test_rendered_turn_recovers_focal_from_10_percent_off(turn_frames) -> None:
 def _point_tracks(n_frames: int, noise_px: float, rng: np.random.Generator,
                   mount: np.ndarray | None = None, turn_deg: float = 90.0) -> SegmentTracks:
     """Exact projections of random scene points along the turn (+ pixel noise), no images."""
-    pts = rng.uniform(ROOM[0] + 0.5, ROOM[1] - 0.5, (3000, 3))
+    pts = rng.uniform(ROOM[0] + 0.5, ROOM[1] - 0.5, (800, 3))
     path = turn_path(n_frames, turn_deg)
     tracks = SegmentTracks(W, H, n_frames)
     M = np.eye(3) if mount is None else mount  # camera mounted rotated on the vehicle

@@ -48,10 +48,25 @@ class SegmentTracks:
     pairs: list[TrackPair] = field(default_factory=list)
 
 
-def _detect(gray: np.ndarray, max_features: int) -> np.ndarray:
-    pts = cv2.goodFeaturesToTrack(gray, max_features, 0.01, max(5.0, gray.shape[1] / 100),
-                                  blockSize=7)
-    return np.empty((0, 2), np.float32) if pts is None else pts.reshape(-1, 2)
+def _detect(gray: np.ndarray, max_features: int, grid: int = 2) -> np.ndarray:
+    """(M, 2) float32 Shi-Tomasi corners spread over a `grid` x `grid` partition of the image.
+
+    An even spread keeps far points (which pin the rotation down) beside the near, textured
+    road that would otherwise take most of the features.
+    """
+    h, w = gray.shape[:2]
+    per_cell = max(4, max_features // (grid * grid))
+    min_dist = max(5.0, w / 100)
+    out = []
+    for gy in range(grid):
+        for gx in range(grid):
+            y0, y1 = gy * h // grid, (gy + 1) * h // grid
+            x0, x1 = gx * w // grid, (gx + 1) * w // grid
+            pts = cv2.goodFeaturesToTrack(gray[y0:y1, x0:x1], per_cell, 0.01, min_dist,
+                                          blockSize=7)
+            if pts is not None:
+                out.append(pts.reshape(-1, 2) + np.array([x0, y0], np.float32))
+    return np.concatenate(out) if out else np.empty((0, 2), np.float32)
 
 
 def _track(prev: np.ndarray, cur: np.ndarray, pts: np.ndarray,
@@ -72,8 +87,9 @@ def _track(prev: np.ndarray, cur: np.ndarray, pts: np.ndarray,
     return p1, ok
 
 
-def collect_tracks(frames: Iterable[np.ndarray], min_flow: float = 0.12, max_gap: int = 30,
-                   min_survivors: float = 0.5, max_features: int = 400) -> SegmentTracks:
+def collect_tracks(frames: Iterable[np.ndarray], min_flow: float = 0.2, max_gap: int = 30,
+                   min_survivors: float = 0.3, max_features: int = 400,
+                   grid: int = 2) -> SegmentTracks:
     """Track corners (LK) through grayscale uint8 frames; cut keyframe pairs as they move.
 
     A new keyframe is made when the median displacement since the last one exceeds
@@ -87,7 +103,7 @@ def collect_tracks(frames: Iterable[np.ndarray], min_flow: float = 0.12, max_gap
     h, w = first.shape[:2]
     tracks = SegmentTracks(w, h, 1)
     kf_index, prev = 0, first
-    kf_pts = _detect(first, max_features)
+    kf_pts = _detect(first, max_features, grid)
     cur_pts, alive = kf_pts.copy(), np.ones(len(kf_pts), bool)
     for i, gray in enumerate(it, start=1):
         tracks.n_frames += 1
@@ -105,7 +121,7 @@ def collect_tracks(frames: Iterable[np.ndarray], min_flow: float = 0.12, max_gap
                 tracks.pairs.append(TrackPair(kf_index, i, kf_pts[alive].copy(),
                                               cur_pts[alive].copy()))
             kf_index = i
-            kf_pts = _detect(gray, max_features)
+            kf_pts = _detect(gray, max_features, grid)
             cur_pts, alive = kf_pts.copy(), np.ones(len(kf_pts), bool)
     if tracks.n_frames - 1 > kf_index and int(alive.sum()) >= 8:  # the rest of the segment
         tracks.pairs.append(TrackPair(kf_index, tracks.n_frames - 1, kf_pts[alive].copy(),
@@ -138,26 +154,48 @@ def _rotation_from_homography(a: np.ndarray, b: np.ndarray, thr: float) -> np.nd
     return R if np.linalg.det(R) > 0 else None
 
 
-def pair_rotation(a: np.ndarray, b: np.ndarray, focal_px: float,
-                  threshold_px: float = 1.0) -> np.ndarray | None:
-    """Rotation R (3, 3) with x_b = R x_a + t from normalised (M, 2) points, or None.
+ESTIMATORS = {"ransac": cv2.RANSAC, "magsac": cv2.USAC_MAGSAC, "usac": cv2.USAC_ACCURATE}
 
-    Of the two rotations of the essential matrix the smaller is taken (the other is turned
-    180 degrees about the baseline, never a frame-to-frame motion); this needs no cheirality
-    test, which fails for far points over a short baseline. When E cannot be fitted (too
-    little parallax) the rotation of the homography is used instead.
+
+def pair_rotation(a: np.ndarray, b: np.ndarray, focal_px: float, threshold_px: float = 1.0,
+                  methods: tuple[str, ...] = tuple(ESTIMATORS)
+                  ) -> tuple[np.ndarray | None, str]:
+    """Rotation R (3, 3) with x_b = R x_a + t from normalised (M, 2) points -> (R, method).
+
+    Each robust estimator in `methods` gives an essential matrix; of its two rotations the
+    smaller is taken (the other is turned 180 degrees about the baseline, never a keyframe
+    motion), which needs no cheirality test (that fails for far points over a short baseline).
+    Each candidate is refined on its inliers (`refine_pose`); of the candidates whose robust
+    cost over all points is within 10% of the best, the smallest rotation wins: any single
+    estimator now and then locks onto a wrong, larger rotation (near-planar road scenes;
+    RANSAC was 12 deg off on one pair of a rendered drive). With no E at all (no parallax)
+    the rotation of the homography is used; None (and method '') when nothing fits.
     """
     if len(a) < 8:
-        return None
+        return None, ""
     thr = threshold_px / focal_px
-    E, mask = cv2.findEssentialMat(a, b, np.eye(3), method=cv2.RANSAC, prob=0.999,
-                                   threshold=thr)
-    if E is None or E.shape[0] < 3 or mask is None or int(mask.sum()) < 8:
-        return _rotation_from_homography(a, b, thr)
-    R1, R2, t = cv2.decomposeEssentialMat(E[:3])
-    R = min((R1, R2), key=lambda R: rotation_angle_deg(R))
-    inl = mask.ravel() > 0
-    return refine_rotation(a[inl], b[inl], R, t.ravel(), thr)
+    cands: list[tuple[float, float, np.ndarray, str]] = []
+    for name in methods:
+        E, mask = cv2.findEssentialMat(a, b, np.eye(3), method=ESTIMATORS[name], prob=0.999,
+                                       threshold=thr)
+        if E is None or E.shape[0] < 3 or mask is None or int(mask.sum()) < 8:
+            continue
+        R1, R2, t = cv2.decomposeEssentialMat(E[:3])
+        R = min((R1, R2), key=rotation_angle_deg)
+        inl = mask.ravel() > 0
+        R, t = refine_pose(a[inl], b[inl], R, t.ravel(), thr)
+        cost = float(np.sum(_huber(_sampson(a, b, R, t), thr)))
+        cands.append((cost, rotation_angle_deg(R), R, name))
+    if not cands:
+        return _rotation_from_homography(a, b, thr), "homography"
+    best = min(c[0] for c in cands)
+    _, _, R, name = min((c for c in cands if c[0] <= 1.1 * best), key=lambda c: c[1])
+    return R, name
+
+
+def _huber(r: np.ndarray, c: float) -> np.ndarray:
+    ar = np.abs(r)
+    return np.where(ar < c, 0.5 * r * r, c * (ar - 0.5 * c))
 
 
 def _sampson(a: np.ndarray, b: np.ndarray, R: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -172,9 +210,9 @@ def _sampson(a: np.ndarray, b: np.ndarray, R: np.ndarray, t: np.ndarray) -> np.n
     return num / np.sqrt(np.maximum(den, 1e-30))
 
 
-def refine_rotation(a: np.ndarray, b: np.ndarray, R: np.ndarray, t: np.ndarray, scale: float,
-                    iters: int = 15) -> np.ndarray:
-    """R (3, 3) after Levenberg-Marquardt on the Huber-weighted Sampson error of inliers.
+def refine_pose(a: np.ndarray, b: np.ndarray, R: np.ndarray, t: np.ndarray, scale: float,
+                iters: int = 10) -> tuple[np.ndarray, np.ndarray]:
+    """(R (3, 3), unit t (3,)) after Levenberg-Marquardt on the Huber Sampson error.
 
     RANSAC's answer comes from a minimal sample; refining on all inliers makes the rotation
     a smooth function of the focal guess (what the 1-D search needs) and more accurate.
@@ -183,11 +221,13 @@ def refine_rotation(a: np.ndarray, b: np.ndarray, R: np.ndarray, t: np.ndarray, 
     t = t / np.linalg.norm(t)
     basis = np.linalg.svd(t.reshape(1, 3))[2][1:]  # (2, 3) tangent directions at t
 
-    def residuals(p: np.ndarray) -> np.ndarray:
-        Rp = rotvec_to_rot(p[:3]) @ R
+    def unpack(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         tp = t + p[3:] @ basis
-        r = _sampson(a, b, Rp, tp / np.linalg.norm(tp))
-        w = np.minimum(1.0, scale / np.maximum(np.abs(r), 1e-30))  # Huber
+        return rotvec_to_rot(p[:3]) @ R, tp / np.linalg.norm(tp)
+
+    def residuals(p: np.ndarray) -> np.ndarray:
+        r = _sampson(a, b, *unpack(p))
+        w = np.minimum(1.0, scale / np.maximum(np.abs(r), 1e-30))  # Huber weights
         return r * np.sqrt(w)
 
     p = np.zeros(5)
@@ -205,13 +245,13 @@ def refine_rotation(a: np.ndarray, b: np.ndarray, R: np.ndarray, t: np.ndarray, 
         c_new = float(r_new @ r_new)
         if c_new < cost:
             p, r, lam = p + step, r_new, lam * 0.3
-            if cost - c_new < 1e-12 * cost:
-                cost = c_new
-                break
+            converged = cost - c_new < 1e-10 * cost
             cost = c_new
+            if converged:
+                break
         else:
             lam *= 10
-    return rotvec_to_rot(p[:3]) @ R
+    return unpack(p)
 
 
 def turn_from_increments(rotvecs: list[np.ndarray]) -> float:
@@ -241,21 +281,35 @@ def turn_from_poses(poses: list[np.ndarray]) -> float:
 
 @dataclass
 class TrackTurn:
-    """TurnFunction on stored tracks: the turn (degrees) a camera makes of them."""
+    """TurnFunction on stored tracks: the turn (degrees) a camera makes of them.
+
+    The first call picks, per keyframe pair, the estimator `pair_rotation` prefers; later
+    calls (other focal guesses) reuse that choice, so the turn varies smoothly with focal.
+    """
 
     tracks: SegmentTracks
     threshold_px: float = 1.0
     seed: int = 0
     failed_pairs: int = 0
+    methods: list[str] = field(default_factory=list)  # per pair, after the first call
 
     def __call__(self, cam: CameraModel) -> float:
         cv2.setRNGSeed(self.seed)  # the same RANSAC draws for every focal guess
         R_wc = np.eye(3)
         poses = [R_wc]
         self.failed_pairs = 0
-        for pair in self.tracks.pairs:
-            R = pair_rotation(normalise(pair.a, cam), normalise(pair.b, cam), cam.fx,
-                              self.threshold_px)
+        first = not self.methods
+        for i, pair in enumerate(self.tracks.pairs):
+            a, b = normalise(pair.a, cam), normalise(pair.b, cam)
+            if first:
+                R, name = pair_rotation(a, b, cam.fx, self.threshold_px)
+                self.methods.append(name)
+            elif self.methods[i] == "homography":
+                R = _rotation_from_homography(a, b, self.threshold_px / cam.fx)
+            elif self.methods[i]:
+                R, _ = pair_rotation(a, b, cam.fx, self.threshold_px, (self.methods[i],))
+            else:
+                R = None
             if R is None:
                 self.failed_pairs += 1
                 continue
