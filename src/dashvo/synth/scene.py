@@ -112,14 +112,24 @@ def _ground(rng: np.random.Generator, road: RoadLine) -> tuple[np.ndarray, np.nd
     tar += patches
     g = np.where(asphalt > 0, tar, g)
     del tar, patches
-    # markings: solid edge lines and a dashed centre line (3 m in 9 m)
-    marks = np.zeros(shape, np.float32)
+    # markings: solid edge lines (0.2 m) and a dashed centre line (0.15 m, 3 m in 9 m),
+    # drawn at twice the raster resolution and area-averaged down (anti-aliased)
+    marks2 = np.zeros((2 * H, 2 * W), np.uint8)
+    half = texel / 2
+
+    def px2(pts: np.ndarray) -> np.ndarray:
+        return _to_px(pts, lo, half, swap)
+
     for d in (-(ROAD_WIDTH / 2 - 0.3), ROAD_WIDTH / 2 - 0.3):
-        cv2.polylines(marks, [_to_px(road.offset(s, d), lo, texel, swap)], False, 1.0,
-                      px(0.15), cv2.LINE_AA, 2)
+        cv2.polylines(marks2, [px2(road.offset(s, d))], False, 255,
+                      max(1, int(round(0.2 / half))), cv2.LINE_AA, 2)
     for s0 in np.arange(0, road.s[-1] - 3, 9.0):
-        seg = _to_px(road.at(np.arange(s0, s0 + 3.01, 0.5))[0], lo, texel, swap)
-        cv2.polylines(marks, [seg], False, 1.0, px(0.15), cv2.LINE_AA, 2)
+        seg = px2(road.at(np.arange(s0, s0 + 3.01, 0.5))[0])
+        cv2.polylines(marks2, [seg], False, 255, max(1, int(round(0.15 / half))),
+                      cv2.LINE_AA, 2)
+    marks = cv2.resize(marks2, (W, H), interpolation=cv2.INTER_AREA).astype(np.float32)
+    del marks2
+    marks *= np.float32(1 / 255)
     g = g * (1 - marks) + 205 * marks
     raster = np.clip(g, 0, 255).astype(np.uint8)
     road_mask = asphalt

@@ -55,8 +55,8 @@ def aggregate_detail(rng: np.random.Generator, size: int = 1024) -> np.ndarray:
     """
     n = periodic_noise(rng, size, (3.0, 8.0, 24.0, 90.0), (0.5, 0.8, 0.6, 0.5))
     stones = periodic_noise(rng, size, (14.0,), (1.0,))
-    stones = np.where(stones > 1.1, 0.35, 0.0) + np.where(stones < -1.4, -0.3, 0.0)
-    d = 1.0 + 0.13 * n + stones
+    stones = np.where(stones > 1.0, 0.35, 0.0) + np.where(stones < -1.2, -0.3, 0.0)
+    d = 1.0 + 0.2 * n + stones
     return np.clip(d, 0.45, 1.6).astype(np.float32)
 
 
