@@ -14,7 +14,7 @@ def data_dir() -> Path:
     value = os.environ.get("DASHVO_DATA")
     if not value:
         pytest.skip("DASHVO_DATA is not set: real-data tests need ../shared/data")
-    path = Path(value)
+    path = Path(value).resolve()
     if not path.is_dir():
         pytest.fail(f"DASHVO_DATA={value} is not a folder")
     return path
