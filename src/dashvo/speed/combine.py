@@ -5,10 +5,12 @@ from __future__ import annotations
 import numpy as np
 
 
-def combine_speeds(speeds: np.ndarray, method: str = "median", trim: float = 0.2) -> float:
+def combine_speeds(speeds: np.ndarray, method: str = "median", trim: float = 0.2,
+                   quantile: float = 0.75) -> float:
     """One speed from the finite per-point speeds `speeds` (N,): "max" (the paper's choice),
-    "median", or "trimmed" (mean after cutting `trim` of the values at each end).
-    NaN when there is none."""
+    "median", "trimmed" (mean after cutting `trim` of the values at each end) or "quantile"
+    (the `quantile` quantile: lost and lagging road points read slow far more often than
+    fast, so an upper quantile corrects the median's low bias). NaN when there is none."""
     s = np.asarray(speeds, dtype=np.float64)
     s = s[np.isfinite(s)]
     if s.size == 0:
@@ -17,6 +19,8 @@ def combine_speeds(speeds: np.ndarray, method: str = "median", trim: float = 0.2
         return float(s.max())
     if method == "median":
         return float(np.median(s))
+    if method == "quantile":
+        return float(np.quantile(s, quantile))
     if method == "trimmed":
         s = np.sort(s)
         k = int(np.floor(trim * s.size))
@@ -78,3 +82,31 @@ class CausalMovingAverage:
         if not self._v:
             return float("nan")
         return float(np.mean(self._v))
+
+
+def fit_rate_and_shift(v0: np.ndarray, v1: np.ndarray, horizon: float,
+                       min_points: int = 3, min_spread: float = 10.0) -> tuple[float, float]:
+    """One frame's ground rate `k` (1/s-free: (1/(v0-vh) - 1/(v1-vh)) for all points alike)
+    and common row shift `b` (px, the camera's pitch rotation between the frames) from rows
+    `v0` -> `v1` (N,) px of the frame's road points: least squares on
+    `v1 - v0 = b + k (v0 - vh)(v1 - vh)`, refitted once without the worst third of the points.
+    (NaN, NaN) with fewer than `min_points` points or rows spread over less than `min_spread` px."""
+    v0 = np.asarray(v0, dtype=np.float64)
+    v1 = np.asarray(v1, dtype=np.float64)
+    ok = np.isfinite(v0) & np.isfinite(v1) & (v0 > horizon) & (v1 > horizon)
+    v0, v1 = v0[ok], v1[ok]
+    if v0.size < min_points or np.ptp(v0) < min_spread:
+        return float("nan"), float("nan")
+    x = (v0 - horizon) * (v1 - horizon)
+    y = v1 - v0
+    use = np.ones(v0.size, dtype=bool)
+    k = b = float("nan")
+    for _ in range(2):
+        A = np.stack([x[use], np.ones(use.sum())], axis=1)
+        (k, b), *_ = np.linalg.lstsq(A, y[use], rcond=None)
+        r = np.abs(y - (b + k * x))
+        if v0.size >= 2 * min_points:
+            use = r <= np.quantile(r, 0.67)
+        else:
+            break
+    return float(k), float(b)

@@ -56,3 +56,17 @@ def sample_points(coords: np.ndarray, n: int, rng: np.random.Generator) -> np.nd
     if len(coords) == 0 or n <= 0:
         return np.zeros((0, 2))
     return coords[rng.integers(0, len(coords), size=n)]
+
+
+def texture_score(image: np.ndarray, x: float, y: float, half: int) -> float:
+    """Smaller eigenvalue of the mean structure tensor of the (2 half)^2 patch centred at
+    (x, y) px, in grey levels^2 per px^2: large only where the patch has texture in every
+    direction (not on smooth asphalt, not along a single lane line)."""
+    xi, yi = int(x), int(y)
+    w = image[yi - half: yi + half, xi - half: xi + half].astype(np.float32)
+    if w.shape[0] < 3 or w.shape[1] < 3:
+        return 0.0
+    gx = w[1:, 1:] - w[1:, :-1]
+    gy = w[1:, 1:] - w[:-1, 1:]
+    sxx, syy, sxy = float((gx * gx).mean()), float((gy * gy).mean()), float((gx * gy).mean())
+    return 0.5 * (sxx + syy) - float(np.sqrt(0.25 * (sxx - syy) ** 2 + sxy * sxy))

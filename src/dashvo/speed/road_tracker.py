@@ -12,6 +12,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from dashvo.speed.refine import cut_patch, refine
+
 
 def _kcf(threshold: float) -> cv2.Tracker:
     """KCF on grey-level features only. OpenCV 5.1's defaults (colour names) fail on one-channel
@@ -27,10 +29,13 @@ def _kcf(threshold: float) -> cv2.Tracker:
 
 class RoadTracker:
     """A KCF tracker on a `patch` px square around a road point; `crop` = 3 patches.
-    `threshold`: KCF's detection threshold (OpenCV default 0.5)."""
+    `threshold`: KCF's detection threshold (OpenCV default 0.5). With `refine_radius` > 0 each
+    KCF answer is refined to a sub-pixel position by matching the point's patch from the frame
+    before within that radius (px), and the point is lost when the match scores below
+    `min_ncc`."""
 
     def __init__(self, image: np.ndarray, x: float, y: float, patch: int,
-                 threshold: float = 0.5):
+                 threshold: float = 0.5, refine_radius: int = 2, min_ncc: float = 0.6):
         self.patch = int(patch)
         self.crop = 3 * self.patch
         self._tracker = _kcf(threshold)
@@ -45,6 +50,11 @@ class RoadTracker:
         self._tracker.update(crop)
         self._local = np.array([p0 + self.patch / 2, p0 + self.patch / 2])
         self.position = self._origin + self._local
+        self.refine_radius = refine_radius
+        self.min_ncc = min_ncc
+        self.score = 1.0
+        self._template = (cut_patch(image, *self.position, self._template_size())
+                          if refine_radius > 0 else None)
 
     def _cut(self, image: np.ndarray) -> np.ndarray:
         centre = self._origin + (self.crop - 1) / 2
@@ -64,5 +74,15 @@ class RoadTracker:
         if not ok:
             return False
         self._local = np.array([box[0] + box[2] / 2, box[1] + box[3] / 2], dtype=np.float64)
-        self.position = self._origin + self._local
+        position = self._origin + self._local
+        if self._template is not None:
+            x, y, self.score = refine(image, self._template, *position, self.refine_radius)
+            if self.score < self.min_ncc:
+                return False
+            position = np.array([x, y])
+            self._template = cut_patch(image, x, y, self._template_size())
+        self.position = position
         return True
+
+    def _template_size(self) -> int:
+        return max(8, (2 * self.patch) // 3)

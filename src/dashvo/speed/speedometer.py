@@ -23,15 +23,17 @@ from dashvo.speed.combine import (
     centred_moving_average,
     combine_speeds,
     fill_carried,
+    fit_rate_and_shift,
 )
 from dashvo.speed.config import HEIGHT_PRESETS, SpeedConfig
 from dashvo.speed.ground import GroundModel, pitch_from_horizon
-from dashvo.speed.horizon import HorizonEstimator
+from dashvo.speed.horizon import FoeHorizon, HorizonEstimator
 from dashvo.speed.region import (
     clip_mask,
     mask_coords,
     polygon_mask,
     sample_points,
+    texture_score,
     trapezoid_corners,
 )
 from dashvo.speed.road_tracker import RoadTracker
@@ -57,6 +59,7 @@ class _RoadPoint:
     born: int
     rows: deque = field(default_factory=deque)  # (time s, undistorted row px)
     speed: float = float("nan")  # last speed of this point, unit of height per second
+    xy: deque = field(default_factory=deque)  # undistorted (x, y) px, same times as `rows`
 
 
 class Speedometer:
@@ -83,6 +86,13 @@ class Speedometer:
             vh = self.ground.horizon_row
             self._horizon_est = HorizonEstimator(vh - span, vh + span)
             self.horizon_source = f"estimated from road points (prior: {self.horizon_source})"
+        self._foe: FoeHorizon | None = None
+        if cfg.horizon == "foe":
+            span = cfg.horizon_search * camera.height
+            vh = self.ground.horizon_row
+            self._foe = FoeHorizon(vh - span, vh + span, cfg.foe_tolerance * camera.height)
+            self.horizon_source = ("focus of expansion of the road points "
+                                   f"(prior: {self.horizon_source})")
         self._prior_horizon = self.ground.horizon_row
         self._scale = 1.0 if self.height is None else self.height
         self._rng = np.random.default_rng(cfg.seed)
@@ -111,7 +121,12 @@ class Speedometer:
         self._frame += 1
         dt_frame = None if self._last_time is None else frame.time - self._last_time
         speeds = self._track(image, frame.time, dt_frame)
-        raw = combine_speeds(speeds, self.cfg.combine, self.cfg.trim)
+        if self.cfg.combine == "fit":
+            raw = self._fit_speed(dt_frame)
+            if not np.isfinite(raw):  # too few points to fit: their median
+                raw = combine_speeds(speeds, "median")
+        else:
+            raw = combine_speeds(speeds, self.cfg.combine, self.cfg.trim, self.cfg.quantile)
         if np.isfinite(raw) and not self.cfg.allow_reverse:
             raw = max(raw, 0.0)
         ok = bool(np.isfinite(raw))
@@ -121,8 +136,9 @@ class Speedometer:
         if np.isfinite(smoothed):
             self._last_speed = smoothed
         self._sample(image, frame.time)
-        if self._horizon_est is not None and self._frame % 5 == 4:
-            vh = self._horizon_est.estimate()
+        est = self._horizon_est or self._foe
+        if est is not None and self._frame % 5 == 4:
+            vh = est.estimate()
             if vh is not None:
                 pitch = pitch_from_horizon(vh, self.camera.fy, self.camera.cy)
                 self.ground = GroundModel(self.camera.fy, self.camera.cy, 1.0, pitch)
@@ -205,6 +221,12 @@ class Speedometer:
         h, w = self._mask.shape
         return 0 <= x < w and 0 <= y < h and bool(self._mask[y, x])
 
+    def _undistort(self, xy: np.ndarray) -> tuple[float, float]:
+        if self.camera.has_distortion:
+            u = self.camera.undistort_points(xy.reshape(1, 2))[0]
+            return float(u[0]), float(u[1])
+        return float(xy[0]), float(xy[1])
+
     def _rows(self, xy: np.ndarray) -> float:
         """Undistorted image row of the image point `xy` (x, y px)."""
         if self.camera.has_distortion:
@@ -236,26 +258,53 @@ class Speedometer:
         for p in self._points:
             if self._frame - p.born >= cfg.max_age:
                 continue
-            if not p.tracker.update(image, self._predict(p, dt)):
+            guess = self._predict(p, dt)
+            if not self._inside(guess):
+                continue  # expected to leave the region (or its search window the image)
+            before = p.tracker.position.copy()
+            if not p.tracker.update(image, guess):
                 continue
             xy = p.tracker.position
             if not self._inside(xy):
                 continue
+            if not cfg.allow_reverse and xy[1] < before[1] - cfg.max_rise:
+                continue  # a road point ahead moves down the image when driving forward
             p.rows.append((time, self._rows(xy)))
+            p.xy.append(self._undistort(xy))
             while len(p.rows) > cfg.baseline + 1:
                 p.rows.popleft()
+                p.xy.popleft()
             t0, v0 = p.rows[0]
             t1, v1 = p.rows[-1]
             s = float(self.ground.speed(v0, v1, t1 - t0)) if t1 > t0 else float("nan")
             if np.isfinite(s) and abs(s) <= cfg.max_speed:
                 p.speed = s
                 speeds.append(s)
-            if self._horizon_est is not None and len(p.rows) >= 2:
-                (ta, va), (tb, vb) = p.rows[-2], p.rows[-1]
-                self._horizon_est.add(self._frame, va, vb, tb - ta)
+            if self._foe is not None and len(p.xy) >= 2:
+                self._foe.add(*p.xy[0], *p.xy[-1])
+            if self._horizon_est is not None and t1 > t0:
+                # speed changes little within half a second: one group per 0.5 s
+                self._horizon_est.add(int(time // 0.5), v0, v1, t1 - t0)
             alive.append(p)
         self._points = alive
         return np.array(speeds, dtype=np.float64)
+
+    def _fit_speed(self, dt: float | None) -> float:
+        """Speed from the frame's one-step row changes with a common row shift fitted out
+        (the camera pitching between frames moves every row alike)."""
+        if dt is None or dt <= 0:
+            return float("nan")
+        pairs = [(p.rows[-2][1], p.rows[-1][1]) for p in self._points
+                 if len(p.rows) >= 2 and p.born < self._frame]
+        if not pairs:
+            return float("nan")
+        a = np.array(pairs)
+        k, _ = fit_rate_and_shift(a[:, 0], a[:, 1], self.ground.horizon_row)
+        if not np.isfinite(k):
+            return float("nan")
+        # k = s dt / (f h) for pitch 0 (h = 1 here); pitch changes the model little near it
+        s = k * self.ground.f / dt
+        return s if abs(s) <= self.cfg.max_speed else float("nan")
 
     def _patch_size(self, y: float) -> int:
         cfg = self.cfg
@@ -268,20 +317,19 @@ class Speedometer:
         room = min(cfg.samples_per_frame, cfg.max_trackers - len(self._points))
         if room <= 0:
             return
-        candidates = sample_points(self._coords, 3 * room, self._rng)
+        candidates = sample_points(self._coords, cfg.candidates * room, self._rng)
         added = 0
         for x, y in candidates:
             if added >= room:
                 break
             patch = self._patch_size(y)
-            r = patch // 2
-            xi, yi = int(x), int(y)
-            window = image[yi - r: yi + r, xi - r: xi + r]
-            if window.size == 0 or float(window.std()) < cfg.min_texture:
+            if texture_score(image, x, y, patch // 2) < cfg.min_texture:
                 continue
-            tracker = RoadTracker(image, x, y, patch, cfg.kcf_threshold)
+            tracker = RoadTracker(image, x, y, patch, cfg.kcf_threshold, cfg.refine_radius,
+                                  cfg.min_ncc)
             point = _RoadPoint(tracker, self._frame)
             point.rows.append((time, self._rows(tracker.position)))
+            point.xy.append(self._undistort(tracker.position))
             self._points.append(point)
             added += 1
 
@@ -313,3 +361,9 @@ def _resolve_pitch(cfg: SpeedConfig, camera: CameraModel,
     if given is not None:
         return float(given), f"camera pitch {given:g} deg"
     return 0.0, "principal point"
+
+
+def make_speedometer(camera: CameraModel, cfg: SpeedConfig, camera_height: float | None = None,
+                     camera_pitch_deg: float | None = None) -> Speedometer:
+    """The speedometry stage for frames of `camera`'s size (same arguments as Speedometer)."""
+    return Speedometer(camera, cfg, camera_height, camera_pitch_deg)
