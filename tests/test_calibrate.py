@@ -198,3 +198,12 @@ def test_opencv_sample_matches_opencv_result(data_dir) -> None:
         assert abs(cam.fx / 535.92 - 1) < 0.01 and abs(cam.fy / 535.92 - 1) < 0.01
         assert abs(cam.cx - 342.28) < 5 and abs(cam.cy - 235.57) < 5
         assert cal.rms < 0.5
+
+
+def test_thin_views_spreads_evenly() -> None:
+    from dashvo.camera.calib_input import thin_views
+
+    views = [View(f"v{i}", np.zeros((54, 2), np.float32)) for i in range(10)]
+    kept, dropped = thin_views(views, 4)
+    assert [v.name for v in kept] == ["v0", "v3", "v6", "v9"] and len(dropped) == 6
+    assert thin_views(views, 0) == (views, [])

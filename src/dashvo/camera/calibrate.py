@@ -193,6 +193,7 @@ def preview_image(gray: np.ndarray, view: View, board: Board, cal: Calibration) 
     c = undistort_corners(view.corners, cal).reshape(-1, 1, 2)
     cv2.drawChessboardCorners(img, board.pattern_size, c, True)
     rms = cal.view_rms.get(view.name)
-    label = f"{view.name}  RMS {rms:.3f} px" if rms is not None else view.name
+    short = view.name.replace("\\", "/").rsplit("/", 1)[-1]
+    label = f"{short}  RMS {rms:.3f} px" if rms is not None else short
     cv2.putText(img, label, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 255), 2, cv2.LINE_AA)
     return img

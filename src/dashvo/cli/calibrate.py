@@ -68,6 +68,7 @@ def run(args: argparse.Namespace) -> int:
 
     out = refuse_existing(args.out, args.overwrite)
     board = Board.parse(args.board, args.square)
+    preview = prepare_output_dir(args.preview, args.overwrite) if args.preview else None
     if args.video_step <= 0:
         raise InputError("--video-step must be positive")
     images, videos = expand_inputs(args.inputs)
@@ -119,9 +120,8 @@ def run(args: argparse.Namespace) -> int:
     write_with(out, lambda tmp: write_camera(tmp, cam, cal.extra(board)))
     read_camera(out)  # the file must read back
     print(f"wrote {out}")
-    if args.preview:
-        folder = prepare_output_dir(args.preview, args.overwrite)
-        n = 0
+    if preview is not None:
+        folder, n = preview, 0
         for i, view in enumerate(v for v in views if v.name in cal.view_rms):
             gray = det.load_gray(view.name)
             if gray is None:
