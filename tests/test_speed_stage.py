@@ -1,0 +1,152 @@
+"""The speedometry stage on rendered footage: a camera moving over flat textured ground."""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from dashvo.camera.model import CameraModel
+from dashvo.errors import ConfigError
+from dashvo.input import Frame
+from dashvo.speed import (
+    SpeedConfig,
+    Speedometer,
+    make_speedometer,
+    plot_speed,
+    read_speed_csv,
+    speed_summary,
+    write_speed_csv,
+)
+
+
+def render_drive(camera: CameraModel, height: float, speeds, fps: float,
+                 pitch_deg: float = 0.0, seed: int = 0) -> list[Frame]:
+    """One frame per entry of `speeds` (m/s): the camera `height` m above flat ground with a
+    random texture (3 cm texels), pitched down `pitch_deg`, moving straight ahead."""
+    rng = np.random.default_rng(seed)
+    tex = cv2.GaussianBlur(rng.normal(128, 40, (4000, 1000)).astype(np.float32), (0, 0), 1.5)
+    u, v = np.meshgrid(np.arange(camera.width, dtype=float), np.arange(camera.height, dtype=float))
+    th = math.radians(pitch_deg)
+    x = (u - camera.cx) / camera.fx
+    y = (v - camera.cy) / camera.fy
+    y_l = y * math.cos(th) + math.sin(th)  # ray in a level frame (y down, z forward)
+    z_l = -y * math.sin(th) + math.cos(th)
+    ground = y_l > 1e-3
+    t = height / np.where(ground, y_l, 1.0)
+    X, Z = x * t, z_l * t
+    far = ~ground | (Z > 60)
+    frames, dist = [], 0.0
+    for i, s in enumerate(speeds):
+        if i:
+            dist += s / fps
+        col = np.where(far, -1, X / 0.03 + tex.shape[1] / 2).astype(np.float32)
+        row = np.where(far, -1, (Z + dist) / 0.03).astype(np.float32)
+        img = cv2.remap(tex, col, row, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                        borderValue=170)
+        frames.append(Frame(i, i / fps, np.clip(img, 0, 255).astype(np.uint8)))
+    return frames
+
+
+@pytest.fixture(scope="module")
+def camera() -> CameraModel:
+    return CameraModel.from_fov(640, 360)
+
+
+@pytest.fixture(scope="module")
+def drive(camera) -> list[Frame]:
+    return render_drive(camera, 1.5, np.full(45, 10.0), 30.0)
+
+
+def test_metric_speed_on_rendered_ground(camera, drive):
+    meter = Speedometer(camera, SpeedConfig(), camera_height=1.5)
+    out = [meter.update(f) for f in drive]
+    sm = np.array([s.smoothed for s in out])
+    assert np.median(sm[10:]) == pytest.approx(10.0, rel=0.08)
+    assert sum(s.flag == "ok" for s in out) >= 40
+    assert all(s.n_points <= meter.cfg.max_trackers for s in out)
+    assert out[0].flag == "carried" and out[0].smoothed == 0.0  # nothing measured yet
+    final = meter.finish()
+    assert len(final) == len(drive)
+    assert final[0].smoothed == pytest.approx(final[1].smoothed, rel=0.2)  # back-filled
+    assert np.median([s.smoothed for s in final]) == pytest.approx(10.0, rel=0.08)
+
+
+def test_unit_free_speed_is_metric_over_height(camera, drive):
+    cfg = SpeedConfig()
+    m = Speedometer(camera, cfg, camera_height=1.5)
+    u = Speedometer(camera, cfg)
+    metric = np.array([m.update(f).smoothed for f in drive])
+    free = np.array([u.update(f).smoothed for f in drive])
+    np.testing.assert_allclose(metric, 1.5 * free, rtol=1e-9)
+    assert u.unit_free and not m.unit_free
+    summary = speed_summary(u.finish(), unit_free=True, settings=u.describe())
+    assert "unit-free" in summary["unit"] and summary["horizon_source"] == "principal point"
+    assert summary["height_source"] == "unknown (unit-free)"
+
+
+def test_pitch_given_moves_the_horizon(camera):
+    frames = render_drive(camera, 1.4, np.full(40, 8.0), 30.0, pitch_deg=6.0)
+    meter = Speedometer(camera, SpeedConfig(), camera_height=1.4, camera_pitch_deg=6.0)
+    sm = np.array([meter.update(f).smoothed for f in frames])
+    assert np.median(sm[10:]) == pytest.approx(8.0, rel=0.1)
+    assert meter.describe()["horizon_source"] == "camera pitch 6 deg"
+
+
+def test_speeding_up_is_followed(camera):
+    speeds = np.linspace(4.0, 14.0, 60)
+    frames = render_drive(camera, 1.5, speeds, 30.0, seed=3)
+    meter = Speedometer(camera, SpeedConfig(), camera_height=1.5)
+    for f in frames:
+        meter.update(f)
+    final = np.array([s.smoothed for s in meter.finish()])
+    assert np.corrcoef(final[5:], speeds[5:])[0, 1] > 0.9
+    assert np.median(np.abs(final[5:] - speeds[5:]) / speeds[5:]) < 0.12
+
+
+def test_blank_frames_are_carried(camera, drive):
+    meter = Speedometer(camera, SpeedConfig(), camera_height=1.5)
+    for f in drive[:20]:
+        meter.update(f)
+    blank = np.full_like(drive[0].image, 128)
+    for i in range(5):
+        s = meter.update(Frame(20 + i, drive[20 + i].time, blank))
+    assert s.flag == "carried" and s.n_points == 0
+    assert s.smoothed == pytest.approx(10.0, rel=0.15)  # the last speed, carried forward
+
+
+def test_mask_region_and_presets(camera, drive, tmp_path):
+    mask = np.zeros((camera.height, camera.width), np.uint8)
+    mask[250:330, 200:440] = 255
+    path = tmp_path / "road.png"
+    cv2.imwrite(str(path), cv2.resize(mask, (1280, 720), interpolation=cv2.INTER_NEAREST))
+    cfg = SpeedConfig(region="mask", mask_path=str(path), height_preset="gopro-chest")
+    meter = make_speedometer(camera, cfg)
+    out = [meter.update(f) for f in drive[:30]]
+    assert meter.height == 1.3 and "assumed" in meter.height_source
+    assert np.median([s.smoothed for s in out[10:]]) == pytest.approx(10.0 * 1.3 / 1.5, rel=0.1)
+    with pytest.raises(ConfigError):
+        Speedometer(camera, SpeedConfig(region="mask", mask_path=str(tmp_path / "no.png")))\
+            .update(drive[0])
+    with pytest.raises(ConfigError):
+        Speedometer(camera, SpeedConfig(), camera_height=0.0)
+
+
+def test_csv_and_plot(camera, drive, tmp_path):
+    meter = Speedometer(camera, SpeedConfig(), camera_height=1.5)
+    for f in drive[:15]:
+        meter.update(f)
+    samples = meter.finish()
+    csv = write_speed_csv(tmp_path / "speed.csv", samples)
+    lines = csv.read_text().splitlines()
+    assert lines[0] == "time_s,raw_speed,smoothed_speed,n_points,flag"
+    assert len(lines) == 16
+    back = read_speed_csv(csv)
+    assert [s.flag for s in back] == [s.flag for s in samples]
+    np.testing.assert_allclose([s.smoothed for s in back], [s.smoothed for s in samples],
+                               rtol=1e-5)
+    png = plot_speed(tmp_path / "speed.png", samples,
+                     reference=(np.array([0, 0.5]), np.array([10.0, 10.0])))
+    assert png.stat().st_size > 1000
