@@ -62,7 +62,8 @@ def _render_chunk(args: tuple[int, int, str | None]) -> list[np.ndarray] | int:
             out.append(img)
         else:
             cv2.imwrite(os.path.join(folder, f"{i:06d}.png"), img,
-                        [cv2.IMWRITE_PNG_COMPRESSION, 1])
+                        [cv2.IMWRITE_PNG_COMPRESSION, 1,
+                         cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY])
     return out if folder is None else stop - start
 
 

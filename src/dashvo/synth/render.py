@@ -47,14 +47,14 @@ def _sample_rows(m: MipChain, terms: list, zscale: np.ndarray, axes) -> np.ndarr
             rowadd = (c * t["s"] + t["b"])
             mp_ = np.multiply(rowmul, a[None, :])
             size = t["w"] if k == 0 else t["h"]
+            x0 = (t["x0"] if k == 0 else np.full_like(t["x0"], PAD)).astype(np.float32)[:, None]
             if m.wrap:
                 mp_ += rowadd.astype(np.float32)[:, None]
                 np.mod(mp_, size.astype(np.float32)[:, None], out=mp_)
+                mp_ += x0
             else:
-                mp_ += rowadd.astype(np.float32)[:, None]
-                np.clip(mp_, 0, (size - 1).astype(np.float32)[:, None], out=mp_)
-            mp_ += (t["x0"] if k == 0 else np.full_like(t["x0"], PAD)).astype(
-                np.float32)[:, None]
+                mp_ += (rowadd.astype(np.float32)[:, None] + x0)
+                np.clip(mp_, x0, x0 + (size - 1).astype(np.float32)[:, None], out=mp_)
             maps.append(mp_)
         out.append(cv2.remap(m.atlas, maps[0], maps[1], cv2.INTER_LINEAR,
                              borderMode=cv2.BORDER_REPLICATE))
@@ -205,10 +205,11 @@ class Renderer:
         for k in range(K - 1, -1, -1):  # far to near: nearer layers overwrite
             kmap[(v >= vtop[k][None, :].astype(np.float32))
                  & (v <= vbot[k][None, :].astype(np.float32))] = k
-        hit = kmap >= 0
-        if not hit.any():
+        ys, xs = np.nonzero(kmap >= 0)
+        n = len(ys)
+        if n == 0:
             return
-        # per (layer, column) terms
+        # per (layer, column) terms; a pixel takes those of its layer and column
         band = wl.band[wall]
         y0, bh = sc.band_y0[band], sc.band_h[band]
         inv_t = 1.0 / WALL_TEXEL
@@ -219,36 +220,38 @@ class Renderer:
         l0 = np.floor(level).astype(np.int32)
         l1 = np.minimum(l0 + 1, m.levels - 1)
         u = np.mod(along * inv_t, m.w[0])
-        s0, s1 = 0.5**l0, 0.5**l1
         fog = np.exp(-zf / FOG_M)
-        planes = [
-            (u + 0.5) * s0 - 0.5 + m.x0[l0], (u + 0.5) * s1 - 0.5 + m.x0[l1],
-            A, B, y0, y0 + bh - 1, s0, s1, level - l0, wl.shade[wall] * fog,
-            SKY * (1 - fog), np.zeros_like(fog),
-        ]
-        # gather the (layer, column) terms for every pixel: nearest-neighbour remaps of
-        # 4-channel (K, W) tables at (column, layer)
-        ky = np.maximum(kmap, 0).astype(np.float32)
-        kx = self.col_map[r0:r1]
-        g = []
-        for i in range(0, 12, 4):
-            tab = np.ascontiguousarray(np.stack(planes[i:i + 4], -1).astype(np.float32))
-            g += list(cv2.split(cv2.remap(tab, kx, ky, cv2.INTER_NEAREST)))
-        row = g[3]
-        row *= v
-        row += g[2]
-        np.clip(row, g[4], g[5], out=row)
-        row += 0.5
+        flat = kmap[ys, xs].astype(np.int32) * W + xs
+        v = (ys + r0).astype(np.float32)
+
+        def take(a: np.ndarray) -> np.ndarray:
+            return np.take(np.asarray(a, np.float32).ravel(), flat)
+
+        lo, hi = y0, y0 + bh - 1
+        # pad the pixel list to whole rows of a 2-D map (remap wants rows, cols < 32767)
+        cols = 2048
+        rows = -(-n // cols)
         out = []
-        for mx, sl in ((g[0], g[6]), (g[1], g[7])):
-            my = row * sl
-            my += PAD - 0.5
-            out.append(cv2.remap(m.atlas, mx, my, cv2.INTER_LINEAR,
-                                 borderMode=cv2.BORDER_REPLICATE).astype(np.float32))
+        for lev in (l0, l1):
+            sl = 0.5**lev
+            bl = 0.5 * sl - 0.5
+            my = take(B * sl) * v
+            my += take(A * sl + bl)
+            np.clip(my, take(lo * sl + bl), take(hi * sl + bl), out=my)
+            my += PAD
+            mx = take((u + 0.5) * sl - 0.5 + m.x0[lev])
+            maps = []
+            for a in (mx, my):
+                full = np.zeros(rows * cols, np.float32)
+                full[:n] = a
+                maps.append(full.reshape(rows, cols))
+            got = cv2.remap(m.atlas, maps[0], maps[1], cv2.INTER_LINEAR,
+                            borderMode=cv2.BORDER_REPLICATE)
+            out.append(got.ravel()[:n].astype(np.float32))
         val = out[1]
         val -= out[0]
-        val *= g[8]
+        val *= take(level - l0)
         val += out[0]
-        val *= g[9]
-        val += g[10]
-        np.copyto(img[r0:r1], val, where=hit)
+        val *= take(wl.shade[wall] * fog)
+        val += take(SKY * (1 - fog))
+        img[ys + r0, xs] = val
