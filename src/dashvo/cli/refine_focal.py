@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+MAX_PIPELINE_FRAMES = 3000  # frames kept in memory for --estimator pipeline (~1 GB at 800 px)
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -78,7 +80,15 @@ def run(args: argparse.Namespace) -> int:
         from dashvo.camera.refine_focal import PipelineTurn
         from dashvo.config import load_config
 
-        turn_of = PipelineTurn(list(frames), load_config(args.config), src.fps)
+        kept = []
+        for f in frames:
+            kept.append(f)
+            if len(kept) > MAX_PIPELINE_FRAMES:
+                raise InputError(
+                    f"the segment holds more than {MAX_PIPELINE_FRAMES} frames, too many to keep "
+                    "for --estimator pipeline; select the turn with --from/--to or use "
+                    "--estimator geometry")
+        turn_of = PipelineTurn(kept, load_config(args.config), src.fps)
         n_frames, detail = len(turn_of.frames), "full VO pipeline per focal guess"
     else:
         tracks = collect_tracks(f.image for f in frames)
