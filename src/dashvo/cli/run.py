@@ -183,6 +183,13 @@ def _gps_check(args: argparse.Namespace, result, out: Path, extra: dict) -> None
     except DashvoError as exc:
         result.warnings.append(f"GPS check skipped: {exc}")
         extra["gps"] = {"skipped": str(exc)}
+        if result.source.kind == "video":
+            from dashvo.telemetry.check import run_rotation_check
+
+            rot, warnings = run_rotation_check(
+                args.input, result.times, np.array([r.pose[:3, :3] for r in result.records]))
+            if rot:
+                extra["rotation_check"] = rot
         return
     result.warnings.extend(check.get("warnings", []))
     extra["gps"] = check["gps"]

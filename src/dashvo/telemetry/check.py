@@ -38,8 +38,6 @@ def run_gps_check(gps_source: str | os.PathLike, times: np.ndarray, positions: n
     """
     from dashvo.telemetry.gpx import VIDEO_SUFFIXES, load_gps_track
     from dashvo.telemetry.verify import (
-        gyro_heading_check,
-        imu_orientation,
         verification_summary,
         verify_trajectory,
     )
@@ -57,21 +55,30 @@ def run_gps_check(gps_source: str | os.PathLike, times: np.ndarray, positions: n
     if video is None and Path(gps_source).suffix.lower() in VIDEO_SUFFIXES:
         video = gps_source
     if rotations is not None and video is not None:
-        try:
-            from dashvo.telemetry.source import read_telemetry
-
-            tel = read_telemetry(video, keys={"GYRO", "CORI", "IORI"})
-            if "CORI" in tel.streams and tel.streams["CORI"].values is not None:
-                kind = "image" if "IORI" in tel.streams else "camera"
-                ref = imu_orientation(tel, kind)
-                label = f"CORI{' x IORI (stabilised image)' if kind == 'image' else ''}"
-            elif "GYRO" in tel.streams:
-                ref, label = tel.streams["GYRO"], "GYRO integrated"
-            else:
-                raise DashvoError("the video has no GYRO or CORI stream")
-            h = heading_summary(gyro_heading_check(times, rotations, ref))
-            h["reference"] = label
-            out["rotation"] = h
-        except DashvoError as exc:
-            out["warnings"].append(f"rotation check skipped: {exc}")
+        out["rotation"], warnings = run_rotation_check(video, times, rotations)
+        out["warnings"].extend(warnings)
     return out
+
+
+def run_rotation_check(video: str | os.PathLike, times: np.ndarray, rotations: np.ndarray
+                       ) -> tuple[dict | None, list[str]]:
+    """VO heading against the video's IMU: CORI (x IORI for stabilised footage) or the
+    integrated GYRO. Returns (heading summary or None, warnings); never raises DashvoError."""
+    from dashvo.telemetry.source import read_telemetry
+    from dashvo.telemetry.verify import gyro_heading_check, imu_orientation
+
+    try:
+        tel = read_telemetry(video, keys={"GYRO", "CORI", "IORI"})
+        if "CORI" in tel.streams and tel.streams["CORI"].values is not None:
+            kind = "image" if "IORI" in tel.streams else "camera"
+            ref = imu_orientation(tel, kind)
+            label = f"CORI{' x IORI (stabilised image)' if kind == 'image' else ''}"
+        elif "GYRO" in tel.streams:
+            ref, label = tel.streams["GYRO"], "GYRO integrated"
+        else:
+            raise DashvoError("the video has no GYRO or CORI stream")
+        h = heading_summary(gyro_heading_check(times, rotations, ref))
+    except DashvoError as exc:
+        return None, [f"rotation check skipped: {exc}"]
+    h["reference"] = label
+    return h, []
