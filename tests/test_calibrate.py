@@ -19,14 +19,16 @@ FISH_TRUE = np.array([0.03, -0.02, 0.01, -0.004])
 BOARD = Board(9, 6, 0.03)
 
 
-def _rays(K: np.ndarray, dist: np.ndarray, fisheye: bool, ss: int = 2) -> np.ndarray:
-    """(H*ss, W*ss, 2) normalized undistorted coordinates of supersampled pixel positions.
+def _rays(K: np.ndarray, dist: np.ndarray, fisheye: bool, ss: int = 2,
+          size: tuple[int, int] = (W, H)) -> np.ndarray:
+    """(h*ss, w*ss, 2) normalized undistorted coordinates of supersampled pixel positions.
 
     Undistorted exactly on a 4 px lattice and interpolated in between (distortion is smooth).
     """
     step = 4
-    uc = np.arange(-step, W + 2 * step, step, dtype=np.float64)
-    vc = np.arange(-step, H + 2 * step, step, dtype=np.float64)
+    w, h = size
+    uc = np.arange(-step, w + 2 * step, step, dtype=np.float64)
+    vc = np.arange(-step, h + 2 * step, step, dtype=np.float64)
     uu, vv = np.meshgrid(uc, vc)
     pix = np.stack([uu, vv], -1).reshape(-1, 1, 2)
     crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-10)
@@ -38,8 +40,8 @@ def _rays(K: np.ndarray, dist: np.ndarray, fisheye: bool, ss: int = 2) -> np.nda
         except (cv2.error, TypeError):
             n = cv2.undistortPointsIter(pix, K, dist, None, None, crit)
     coarse = n.reshape(len(vc), len(uc), 2).astype(np.float32)
-    u = (np.arange(W * ss) + 0.5) / ss - 0.5
-    v = (np.arange(H * ss) + 0.5) / ss - 0.5
+    u = (np.arange(w * ss) + 0.5) / ss - 0.5
+    v = (np.arange(h * ss) + 0.5) / ss - 0.5
     mu, mv = np.meshgrid((u + step) / step, (v + step) / step)
     return cv2.remap(coarse, mu.astype(np.float32), mv.astype(np.float32),
                      cv2.INTER_LINEAR).astype(np.float64)
@@ -57,7 +59,7 @@ def _render(rays: np.ndarray, R: np.ndarray, t: np.ndarray, board: Board,
     img = np.full(bx.shape, 110.0)
     img[margin] = 215.0
     img[inside] = np.where(check[inside] > 0, 215.0, 35.0)
-    img = img.reshape(H, ss, W, ss).mean(axis=(1, 3))
+    img = img.reshape(rays.shape[0] // ss, ss, rays.shape[1] // ss, ss).mean(axis=(1, 3))
     img = cv2.GaussianBlur(img, (0, 0), 0.6) + rng.normal(0, 2.0, img.shape)
     return np.clip(img, 0, 255).astype(np.uint8)
 
@@ -207,3 +209,25 @@ def test_thin_views_spreads_evenly() -> None:
     kept, dropped = thin_views(views, 4)
     assert [v.name for v in kept] == ["v0", "v3", "v6", "v9"] and len(dropped) == 6
     assert thin_views(views, 0) == (views, [])
+
+
+def test_large_image_is_searched_downscaled_and_refined_at_full_size() -> None:
+    size = (1920, 1440)  # above DETECT_MAX_SIDE: found at 1280 px, refined at 1920 px
+    K = K_TRUE.copy()
+    K[:2] *= 3.0
+    rng = np.random.default_rng(2)
+    R = cv2.Rodrigues(np.radians([15.0, -20.0, 5.0]))[0]
+    t = np.array([-0.12, -0.075, 0.55])
+    img = _render(_rays(K, DIST_TRUE, False, ss=1, size=size), R, t, BOARD, rng, ss=1)
+    corners, _ = detect_corners(img, BOARD)
+    assert corners is not None
+    truth, _ = cv2.projectPoints(BOARD.object_points(), cv2.Rodrigues(R)[0], t, K, DIST_TRUE)
+    err = np.linalg.norm(corners - truth.reshape(-1, 2), axis=1)
+    if err.mean() > 50:  # the detector may number the grid from the other end
+        err = np.linalg.norm(corners[::-1] - truth.reshape(-1, 2), axis=1)
+    assert err.max() < 0.8 and err.mean() < 0.25  # hard-edged render: aliasing limits it
+    # the same as searching at full size
+    from dashvo.camera.board import _find_classic, refine_corners
+
+    full = refine_corners(img, _find_classic(img, BOARD), BOARD)
+    assert np.abs(full - corners).max() < 0.02
