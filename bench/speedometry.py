@@ -2,11 +2,18 @@
 
     DASHVO_DATA=../shared/data python bench/speedometry.py [--clip kitti/snippet_a]
         [--rounds 3] [--height 1.65] [--combine median]
+    DASHVO_DATA=../shared/data python bench/speedometry.py --evaluate [--seeds 5]
 
 Decodes the clip once into memory (processing size, 800 px wide by default), then times
 (a) decoding alone and (b) `Speedometer.update` alone over the decoded frames, best of
 `--rounds`. Prints ms/frame of both, their ratio, the speedometry's share of the pipeline's
 budget at 30 frames/s (33.3 ms/frame), and the mean number of road points per frame.
+
+`--evaluate` prints the accuracy figures instead, over `--seeds` random seeds: KITTI
+snippet_a path-length error and median relative speed error against poses.txt for every
+combination method, with the horizon at the principal point and from the camera's pitch to
+its direction of travel; GoPro max-heromode correlation with GPS5 2D speed; dashcam median
+speed at 1.35 m.
 """
 
 from __future__ import annotations
@@ -25,10 +32,15 @@ def main() -> None:
     ap.add_argument("--width", type=int, default=800)
     ap.add_argument("--height", type=float, default=None, help="camera height (m)")
     ap.add_argument("--combine", default=None, help="override speed.combine")
+    ap.add_argument("--evaluate", action="store_true", help="accuracy figures, not timing")
+    ap.add_argument("--seeds", type=int, default=5)
     args = ap.parse_args()
     data = os.environ.get("DASHVO_DATA")
     if not data:
         sys.exit("set DASHVO_DATA to the shared data folder")
+    if args.evaluate:
+        evaluate(Path(data), args.seeds)
+        return
     path = Path(data) / args.clip
 
     from dashvo.camera.model import CameraModel
@@ -46,22 +58,119 @@ def main() -> None:
     cfg = SpeedConfig(enabled=True)
     if args.combine:
         cfg.combine = args.combine
-    speed, points = [], 0.0
+    speed, cpu, points = [], [], 0.0
     for r in range(args.rounds):
         meter = Speedometer(cam, cfg, camera_height=args.height)
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         samples = [meter.update(f) for f in frames]
         speed.append((time.perf_counter() - t) / len(frames))
+        cpu.append((time.process_time() - c) / len(frames))
         if r == 0:
             points = sum(s.n_points for s in samples) / len(samples)
-    dec_ms, sp_ms = 1000 * min(decode), 1000 * min(speed)
+    dec_ms, sp_ms, cpu_ms = 1000 * min(decode), 1000 * min(speed), 1000 * min(cpu)
     print(f"clip            : {args.clip} ({len(frames)} frames, {src.out_width}x{src.out_height})")
     print(f"decode          : {dec_ms:7.2f} ms/frame")
     print(f"speedometry     : {sp_ms:7.2f} ms/frame (combine {cfg.combine}, "
           f"max {cfg.max_trackers} trackers, {points:.1f} road points/frame)")
+    print(f"speedometry CPU : {cpu_ms:7.2f} ms/frame (process CPU time: less affected by other "
+          "load on a shared machine; OpenCV may use a second thread)")
     print(f"ratio           : {sp_ms / dec_ms:7.2f}  (speedometry / decode)")
     print(f"share of 30 fps : {100 * sp_ms / (1000 / 30):6.1f} % of 33.3 ms/frame "
           f"(budget: +30% of the pipeline's time, ~10 ms)")
+
+
+COMBINES = ("max", "median", "trimmed", "quantile", "fit")
+
+
+def _runs(frames, cam, seeds: int, **kw):
+    from dashvo.speed import SpeedConfig, Speedometer
+
+    cfg_kw = {k: v for k, v in kw.items() if k not in ("camera_height", "camera_pitch_deg")}
+    for seed in range(seeds):
+        meter = Speedometer(cam, SpeedConfig(seed=seed, **cfg_kw), kw.get("camera_height"),
+                            kw.get("camera_pitch_deg"))
+        causal = [meter.update(f) for f in frames]
+        yield meter, causal, meter.finish()
+
+
+def _fmt(values) -> str:
+    import numpy as np
+
+    v = 100 * np.asarray(values)
+    return f"{np.median(v):+6.1f}% [{v.min():+6.1f}, {v.max():+6.1f}]"
+
+
+def evaluate(data: Path, seeds: int) -> None:
+    import math
+
+    import numpy as np
+
+    from dashvo.camera.model import CameraModel
+    from dashvo.input import open_source
+    from dashvo.speed import compare_speed, path_length, reference_speed_from_poses
+
+    src = open_source(data / "kitti" / "snippet_a")
+    frames = list(src)
+    cam = src.camera.scaled(src.out_width, src.out_height)
+    poses = np.loadtxt(src.ground_truth).reshape(-1, 3, 4)
+    times = np.array([f.time for f in frames])
+    rt, rs = reference_speed_from_poses(times, poses)
+    ref_len = float(np.sum(np.linalg.norm(np.diff(poses[:, :, 3], axis=0), axis=1)))
+    pitch = float(np.mean([math.degrees(math.atan2(-d[1], d[2])) for d in (
+        poses[k, :, :3].T @ (poses[k + 1, :, 3] - poses[k, :, 3]) for k in range(len(poses) - 1))]))
+    print(f"KITTI snippet_a: {len(frames)} frames, ground-truth path {ref_len:.2f} m; camera "
+          f"pitch to its direction of travel {pitch:.2f} deg; {seeds} seeds: median [min, max]")
+    print(f"{'horizon':10} {'combine':9} {'path err (causal)':26} {'path err (centred)':26} "
+          f"{'median rel err (causal)':26}")
+    for label, hkw in (("principal", {}), ("pitch", {"camera_pitch_deg": pitch}),
+                       ("foe", {"horizon": "foe"})):
+        for combine in COMBINES:
+            pe, pc, mr = [], [], []
+            for _, causal, final in _runs(frames, cam, seeds, combine=combine,
+                                          camera_height=1.65, **hkw):
+                pe.append(path_length(causal) / ref_len - 1)
+                pc.append(path_length(final) / ref_len - 1)
+                mr.append(compare_speed(causal, rt, rs)["smoothed"]["median_relative_error"])
+            print(f"{label:10} {combine:9} {_fmt(pe):26} {_fmt(pc):26} {_fmt(mr):26}")
+
+    try:
+        from dashvo.telemetry.gps import track_from_telemetry
+        from dashvo.telemetry.source import read_telemetry
+    except ImportError:
+        print("GoPro: dashvo.telemetry not available, skipped")
+    else:
+        path = data / "gopro" / "max-heromode.mp4"
+        track = track_from_telemetry(read_telemetry(path), max_dop=None)
+        src = open_source(path)
+        frames = list(src)
+        cam = CameraModel.from_fov(src.out_width, src.out_height)
+        print(f"\nGoPro max-heromode: {len(frames)} frames, GPS5 {len(track)} points; unit-free "
+              "speed vs GPS 2D speed, Pearson r (causal / centred), implied height (m)")
+        for combine in COMBINES:
+            rc, rf, k = [], [], []
+            for _, causal, final in _runs(frames, cam, seeds, combine=combine):
+                c = compare_speed(causal, track.t, track.speed2d)
+                rc.append(c["smoothed"]["correlation"])
+                rf.append(compare_speed(final, track.t, track.speed2d)["smoothed"]["correlation"])
+                k.append(c["smoothed"]["fitted_scale"])
+            print(f"  {combine:9} r causal {np.median(rc):.3f} [{min(rc):.3f}, {max(rc):.3f}]  "
+                  f"centred {np.median(rf):.3f} [{min(rf):.3f}, {max(rf):.3f}]  "
+                  f"height {np.median(k):.2f}")
+
+    src = open_source(data / "dashcam" / "solidWhiteRight.mp4")
+    frames = list(src)
+    cam = CameraModel.from_fov(src.out_width, src.out_height)
+    print("\ndashcam solidWhiteRight (70 deg field of view guessed), height 1.35 m: median "
+          "centred speed (m/s) [min, max over seeds], horizon row")
+    for label, hkw in (("principal", {}), ("foe", {"horizon": "foe"})):
+        for combine in ("median", "quantile", "max"):
+            med, rows = [], []
+            for meter, _, final in _runs(frames, cam, seeds, combine=combine,
+                                         camera_height=1.35, **hkw):
+                med.append(float(np.median([s.smoothed for s in final])))
+                rows.append(meter.ground.horizon_row)
+            print(f"  {label:10} {combine:9} {np.median(med):5.1f} [{min(med):5.1f}, "
+                  f"{max(med):5.1f}]  horizon {np.median(rows):.0f}")
 
 
 if __name__ == "__main__":

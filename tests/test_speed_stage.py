@@ -25,9 +25,11 @@ from dashvo.speed import (
 def render_drive(camera: CameraModel, height: float, speeds, fps: float,
                  pitch_deg: float = 0.0, seed: int = 0) -> list[Frame]:
     """One frame per entry of `speeds` (m/s): the camera `height` m above flat ground with a
-    random texture (3 cm texels), pitched down `pitch_deg`, moving straight ahead."""
+    random two-scale texture (3 cm texels), pitched down `pitch_deg`, moving straight ahead."""
     rng = np.random.default_rng(seed)
-    tex = cv2.GaussianBlur(rng.normal(128, 40, (4000, 1000)).astype(np.float32), (0, 0), 1.5)
+    fine = cv2.GaussianBlur(rng.normal(0, 40, (4000, 1000)).astype(np.float32), (0, 0), 1.5)
+    coarse = cv2.GaussianBlur(rng.normal(0, 160, (4000, 1000)).astype(np.float32), (0, 0), 5.0)
+    tex = 128 + fine + coarse  # asphalt-like: grain and blotches
     u, v = np.meshgrid(np.arange(camera.width, dtype=float), np.arange(camera.height, dtype=float))
     th = math.radians(pitch_deg)
     x = (u - camera.cx) / camera.fx
@@ -93,6 +95,22 @@ def test_pitch_given_moves_the_horizon(camera):
     sm = np.array([meter.update(f).smoothed for f in frames])
     assert np.median(sm[10:]) == pytest.approx(8.0, rel=0.1)
     assert meter.describe()["horizon_source"] == "camera pitch 6 deg"
+
+
+def test_pitch_found_while_running(camera):
+    frames = render_drive(camera, 1.4, np.full(40, 8.0), 30.0, pitch_deg=6.0)
+    # the principal-point region sees the ground close up, where the rendered texture is
+    # smoother than real asphalt: accept fainter texture
+    meter = Speedometer(camera, SpeedConfig(min_texture=0.5), camera_height=1.4)
+    for f in frames[:5]:
+        meter.update(f)
+    assert meter.set_pitch(6.0)
+    sm = np.array([meter.update(f).smoothed for f in frames[5:]])
+    assert np.median(sm[10:]) == pytest.approx(8.0, rel=0.1)
+    assert meter.describe()["horizon_source"] == "camera pitch 6.00 deg from essential matrix"
+    fixed = Speedometer(camera, SpeedConfig(horizon="principal"), camera_height=1.4)
+    assert not fixed.set_pitch(6.0)
+    assert not Speedometer(camera, SpeedConfig(), 1.4, camera_pitch_deg=2.0).set_pitch(6.0)
 
 
 def test_speeding_up_is_followed(camera):

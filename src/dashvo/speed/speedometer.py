@@ -77,6 +77,7 @@ class Speedometer:
         self.camera = camera
         self.height, self.height_source = _resolve_height(cfg, camera_height)
         pitch_deg, self.horizon_source = _resolve_pitch(cfg, camera, camera_pitch_deg)
+        self._pitch_given = camera_pitch_deg is not None
         self.pitch_deg = pitch_deg
         self.ground = GroundModel(camera.fy, camera.cy, 1.0, math.radians(pitch_deg))
         self.unit_free = self.height is None
@@ -172,6 +173,21 @@ class Speedometer:
                         float(centred[i]), self._n[i], self._flags[i])
             for i in range(len(t))
         ]
+
+    def set_pitch(self, pitch_deg: float, source: str = "essential matrix") -> bool:
+        """Move the horizon to a camera pitch (deg, positive = tilted down) found while running,
+        e.g. from the direction of travel of the essential matrices: the pitch is
+        `degrees(atan2(-t_y, t_z))` of the camera-frame translation direction. Applies only
+        with `horizon = "auto"` and no pitch given at construction; returns whether it did.
+        The road region stays where it was set up."""
+        if self.cfg.horizon != "auto" or self._pitch_given:
+            return False
+        if not -60.0 < pitch_deg < 60.0:
+            raise ConfigError(f"camera pitch must be between -60 and 60 degrees, not {pitch_deg}")
+        self.pitch_deg = float(pitch_deg)
+        self.ground = GroundModel(self.camera.fy, self.camera.cy, 1.0, math.radians(pitch_deg))
+        self.horizon_source = f"camera pitch {pitch_deg:.2f} deg from {source}"
+        return True
 
     def describe(self) -> dict:
         """Settings that `speed_summary` reports: unit, height and horizon sources, region."""
