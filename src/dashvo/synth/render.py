@@ -134,7 +134,10 @@ class Renderer:
         lat1, fw1 = (wl.p1 - cxz) @ right, (wl.p1 - cxz) @ fwd
         out_r = (lat0 > t_edge * fw0) & (lat1 > t_edge * fw1)
         out_l = (lat0 < -t_edge * fw0) & (lat1 < -t_edge * fw1)
-        idx = np.nonzero(near & ~out_r & ~out_l)[0]
+        # back faces of closed boxes (trunks, crowns, poles) are hidden by their front faces
+        t = wl.p1 - wl.p0
+        facing = (t[:, 1] * (cxz[0] - wl.p0[:, 0]) - t[:, 0] * (cxz[1] - wl.p0[:, 1])) > 0
+        idx = np.nonzero(near & ~out_r & ~out_l & (facing | ~wl.one_sided))[0]
         W = self.w
         if len(idx) == 0:
             return None

@@ -40,6 +40,7 @@ class Walls:
     ht: np.ndarray
     band: np.ndarray
     shade: np.ndarray
+    one_sided: np.ndarray  # (M,) faces of closed boxes: seen only from their outer side
 
     def __len__(self) -> int:
         return len(self.p0)
@@ -151,7 +152,7 @@ def _box(center: np.ndarray, half: float) -> tuple[list, list]:
 def _walls(rng: np.random.Generator, road: RoadLine, clear_m: np.ndarray, lo: np.ndarray,
            texel: float, swap: bool, n_facades: int) -> Walls:
     """Kerbs, building fronts (with side walls), trees (trunk + canopy) and poles."""
-    P0, P1, S0, HB, HT, BAND = [], [], [], [], [], []
+    P0, P1, S0, HB, HT, BAND, ONE = [], [], [], [], [], [], []
 
     def clear(p: np.ndarray) -> np.ndarray:
         a = (np.asarray(p) - lo) / texel
@@ -160,9 +161,11 @@ def _walls(rng: np.random.Generator, road: RoadLine, clear_m: np.ndarray, lo: np
         c = np.clip(np.round(a).astype(int), 0, [clear_m.shape[1] - 1, clear_m.shape[0] - 1])
         return clear_m[c[:, 1], c[:, 0]] * texel  # metres to the nearest road texel
 
-    def add_chain(pts: np.ndarray, hb: float, ht: float, band: int, s_start: float) -> None:
+    def add_chain(pts: np.ndarray, hb: float, ht: float, band: int, s_start: float,
+                  one_sided: bool = False) -> None:
         s = s_start
         for a, b in zip(pts[:-1], pts[1:]):
+            ONE.append(one_sided)
             P0.append(a)
             P1.append(b)
             S0.append(s)
@@ -213,17 +216,18 @@ def _walls(rng: np.random.Generator, road: RoadLine, clear_m: np.ndarray, lo: np
                     top = rng.uniform(2.0, 3.2)
                     a, b = _box(c, trunk)
                     for p, q in zip(a, b):
-                        add_chain(np.array([p, q]), 0.0, top + 0.5, bark_band, rng.uniform(0, 90))
+                        add_chain(np.array([p, q]), 0.0, top + 0.5, bark_band, rng.uniform(0, 90),
+                                  True)
                     crown = rng.uniform(1.0, 2.0)
                     a, b = _box(c, crown)
                     h1 = top + rng.uniform(2.0, 4.0)
                     for p, q in zip(a, b):
-                        add_chain(np.array([p, q]), top, h1, leaf_band, rng.uniform(0, 90))
+                        add_chain(np.array([p, q]), top, h1, leaf_band, rng.uniform(0, 90), True)
                 else:  # pole
                     a, b = _box(c, 0.08)
                     for p, q in zip(a, b):
                         add_chain(np.array([p, q]), 0.0, rng.uniform(4, 8), kerb_band,
-                                  rng.uniform(0, 90))
+                                  rng.uniform(0, 90), True)
             s += rng.uniform(6, 22)
     P0, P1 = np.asarray(P0, np.float64), np.asarray(P1, np.float64)
     sun = np.array([math.cos(0.7), math.sin(0.7)])
@@ -231,7 +235,7 @@ def _walls(rng: np.random.Generator, road: RoadLine, clear_m: np.ndarray, lo: np
     n = np.stack([t[:, 1], -t[:, 0]], 1) / np.maximum(np.linalg.norm(t, axis=1), 1e-9)[:, None]
     shade = 0.62 + 0.38 * np.abs(n @ sun)
     return Walls(P0, P1, np.asarray(S0), np.asarray(HB), np.asarray(HT),
-                 np.asarray(BAND, np.int32), shade.astype(np.float32))
+                 np.asarray(BAND, np.int32), shade.astype(np.float32), np.asarray(ONE, bool))
 
 
 def _atlas(rng: np.random.Generator, n_facades: int) -> tuple[np.ndarray, np.ndarray,
