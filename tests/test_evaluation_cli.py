@@ -57,10 +57,16 @@ def test_cli_table_json_plots(tmp_path, capsys):
     assert d["ate_m"]["rmse"] < 0.05
     assert (tmp_path / "plots" / "trajectories.png").stat().st_size > 1000
     assert (tmp_path / "plots" / "ate_over_time.png").is_file()
-    # refuses to overwrite the JSON
+    # refuses to overwrite the JSON or the plots
     rc = main(["evaluate", str(tmp_path / "est.txt"), str(tmp_path / "gt.txt"),
                "--json", str(tmp_path / "r.json")])
     assert rc == 2
+    rc = main(["evaluate", str(tmp_path / "est.txt"), str(tmp_path / "gt.txt"), "--fps", "10",
+               "--plot", str(tmp_path / "plots")])
+    assert rc == 2
+    rc = main(["evaluate", str(tmp_path / "est.txt"), str(tmp_path / "gt.txt"), "--fps", "10",
+               "--plot", str(tmp_path / "plots"), "--overwrite"])
+    assert rc == 0
 
 
 def test_align_frames_and_none(tmp_path):

@@ -132,6 +132,13 @@ def test_video_output(tmp_path):
     np.testing.assert_allclose([f.time for f in frames], np.arange(30) / 10.0, atol=2e-3)
 
 
+def test_overwrite_replaces_a_longer_drive(tmp_path):
+    synthesize(tmp_path / "s", seed=1, **SMALL)
+    synthesize(tmp_path / "s", seed=1, overwrite=True, **{**SMALL, "duration": 1.0})
+    assert len(list((tmp_path / "s" / "image_0").glob("*.png"))) == 10
+    assert open_source(tmp_path / "s").frame_count == 10
+
+
 def test_cli_errors(tmp_path, capsys):
     assert main(["synth", "--out", str(tmp_path / "x"), "--duration", "0"]) == 2
     (tmp_path / "full").mkdir()

@@ -92,6 +92,13 @@ def run(args: argparse.Namespace) -> int:
 
     if args.json:
         refuse_existing(args.json, args.overwrite)
+    if args.plot:
+        from pathlib import Path
+
+        from dashvo.evaluation.plots import PLOT_NAMES
+
+        for name in PLOT_NAMES:
+            refuse_existing(Path(args.plot) / name, args.overwrite)
     if args.fps is not None and args.fps <= 0:
         raise FormatError("--fps must be positive")
     shared = read_times(args.times) if args.times else None

@@ -13,6 +13,7 @@ if TYPE_CHECKING:
     from dashvo.evaluation.report import EvaluationResult
 
 AXES = "xyz"
+PLOT_NAMES = ("trajectories.png", "ate_over_time.png", "kitti_lengths.png")
 
 
 def top_down_axes(ref_pos: np.ndarray) -> tuple[int, int]:

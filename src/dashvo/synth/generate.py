@@ -99,6 +99,7 @@ def synthesize(out_dir: str | os.PathLike, seed: int = 0, duration: float = 60.0
     jobs = [(s, min(n, s + chunk)) for s in range(0, n, chunk)]
     folder = None
     vw = None
+    _remove_stale_frames(out / "image_0", 0 if video else n)
     if video:
         vw = VideoWriter(out / "drive.mp4", width, height, fps)
     else:
@@ -153,6 +154,18 @@ def synthesize(out_dir: str | os.PathLike, seed: int = 0, duration: float = 60.0
     files = write_side_files(out, drive.times, drive.poses, cam, meta)
     files["video" if video else "images"] = str(out / "drive.mp4") if video else str(folder)
     return SynthResult(out, n, fps, length, t1 - t0, t2 - t1, files)
+
+
+def _remove_stale_frames(folder: Path, keep: int) -> None:
+    """Delete frames NNNNNN.png >= `keep` left by an earlier drive (only with --overwrite,
+    which `prepare_output_dir` has checked), so the folder holds this drive only."""
+    if not folder.is_dir():
+        return
+    for p in folder.glob("[0-9][0-9][0-9][0-9][0-9][0-9].png"):
+        if int(p.stem) >= keep:
+            p.unlink()
+    if keep == 0 and not any(folder.iterdir()):
+        folder.rmdir()
 
 
 def _consume(res, vw, done: int, n: int, progress) -> int:
