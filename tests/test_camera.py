@@ -99,3 +99,27 @@ def test_undistort_points_inverts_distortion():
     rays = np.c_[(ideal - K[:2, 2]) / 500.0, np.ones(3)]
     distorted, _ = cv2.projectPoints(rays, np.zeros(3), np.zeros(3), K, dist)
     assert np.allclose(cam.undistort_points(distorted.reshape(-1, 2)), ideal, atol=0.05)
+
+
+def test_fisheye_model_round_trip_and_undistortion(tmp_path):
+    import cv2
+
+    K = np.array([[300.0, 0, 320], [0, 300.0, 240], [0, 0, 1]])
+    D = np.array([0.05, -0.01, 0.002, -0.0005])
+    cam = CameraModel(K, 640, 480, D, model="fisheye")
+    write_camera(tmp_path / "fish.yaml", cam)
+    back = read_camera(tmp_path / "fish.yaml")
+    assert back.model == "fisheye" and np.allclose(back.dist, D)
+    ideal = np.array([[50.0, 40.0], [600.0, 420.0], [320.0, 240.0]])
+    rays = np.c_[(ideal - K[:2, 2]) / 300.0, np.ones(3)].reshape(-1, 1, 3)
+    distorted, _ = cv2.fisheye.projectPoints(rays, np.zeros(3), np.zeros(3), K, D)
+    assert np.allclose(back.undistort_points(distorted.reshape(-1, 2)), ideal, atol=0.05)
+    assert back.scaled(320, 240).model == "fisheye"
+
+
+def test_ros_equidistant_is_fisheye(tmp_path):
+    (tmp_path / "ros.yaml").write_text(
+        "image_width: 640\nimage_height: 480\ncamera_matrix:\n  rows: 3\n  cols: 3\n"
+        "  data: [300, 0, 320, 0, 300, 240, 0, 0, 1]\ndistortion_model: equidistant\n"
+        "distortion_coefficients:\n  rows: 1\n  cols: 4\n  data: [0.05, -0.01, 0.002, 0.0]\n")
+    assert read_camera(tmp_path / "ros.yaml").model == "fisheye"

@@ -162,7 +162,8 @@ def calibrate_views(views: list[View], width: int, height: int, board: Board,
     if not (np.all(np.isfinite(K)) and np.all(np.isfinite(dist)) and K[0, 0] > 0 and K[1, 1] > 0):
         raise CameraError(f"calibration on {len(keep)} views gave a degenerate camera matrix")
     rms = float(np.sqrt(np.mean(np.concatenate(errs) ** 2)))
-    cam = CameraModel(K, width, height, dist, source=f"dashvo calibrate ({model})")
+    cam = CameraModel(K, width, height, dist, source=f"dashvo calibrate ({model})",
+                      model="fisheye" if model == "fisheye" else "pinhole")
     return Calibration(cam, model, rms, view_rms, rejected,
                        coverage([v.corners for v in keep], width, height), flags, fix_aspect,
                        len(keep), rv, tv)

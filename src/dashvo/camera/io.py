@@ -93,9 +93,13 @@ def _read_filestorage(p: Path) -> CameraModel:
         w, h = fs.getNode("image_width"), fs.getNode("image_height")
         width = int(w.real()) if not w.empty() else 0
         height = int(h.real()) if not h.empty() else 0
+        dm = fs.getNode("distortion_model")
+        dist_model = dm.string() if not dm.empty() and dm.isString() else ""
     finally:
         fs.release()
-    return _build(p, K, dist, width, height)
+    # ROS calls the fisheye model "equidistant"
+    model = "fisheye" if dist_model.lower() in ("fisheye", "equidistant") else "pinhole"
+    return _build(p, K, dist, width, height, model)
 
 
 def _read_ros_yaml(p: Path, text: str) -> CameraModel:
@@ -121,20 +125,23 @@ def _read_filestorage_named(tmp: Path, shown: Path) -> CameraModel:
 
 
 def _build(p: Path, K: np.ndarray | None, dist: np.ndarray | None, width: int,
-           height: int) -> CameraModel:
+           height: int, model: str = "pinhole") -> CameraModel:
     if K is None:
         raise CameraError(f"camera file {p} has no camera_matrix")
     if K.size != 9:
         raise CameraError(f"camera file {p}: camera_matrix must have 9 values, has {K.size}")
     if dist is None:
         dist = np.zeros(5)
+    if model == "fisheye" and dist.size != 4:
+        raise CameraError(f"camera file {p}: a fisheye model has 4 distortion coefficients, "
+                          f"not {dist.size}")
     if dist.size not in (0, 4, 5, 8, 12, 14):
         raise CameraError(f"camera file {p}: distortion_coefficients has {dist.size} values "
                           "(OpenCV takes 4, 5, 8, 12 or 14)")
     if width <= 0 or height <= 0:
         raise CameraError(f"camera file {p} has no image_width / image_height")
     return CameraModel(K.reshape(3, 3), width, height, dist if dist.size else np.zeros(5),
-                       source=str(p))
+                       source=str(p), model=model)
 
 
 def write_camera(path: str | Path, cam: CameraModel, extra: dict | None = None) -> None:
@@ -145,7 +152,10 @@ def write_camera(path: str | Path, cam: CameraModel, extra: dict | None = None) 
         fs.write("image_height", int(cam.height))
         fs.write("camera_matrix", cam.K)
         fs.write("distortion_coefficients", cam.dist.reshape(-1, 1))
-        for key, value in (extra or {}).items():
+        extra = dict(extra or {})
+        if cam.model == "fisheye" or "distortion_model" in extra:
+            fs.write("distortion_model", extra.pop("distortion_model", cam.model))
+        for key, value in extra.items():
             fs.write(key, value)
     finally:
         fs.release()

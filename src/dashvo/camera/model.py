@@ -15,8 +15,9 @@ DEFAULT_HFOV_DEG = 70.0
 
 @dataclass
 class CameraModel:
-    """Intrinsics `K` (3x3, pixels) and distortion `dist` (OpenCV order k1 k2 p1 p2 [k3 ...])
-    for images of `width` x `height` pixels. `source` says where they came from."""
+    """Intrinsics `K` (3x3, pixels) and distortion `dist` for images of `width` x `height`
+    pixels. `model` "pinhole": OpenCV's k1 k2 p1 p2 [k3 ...]; "fisheye": cv2.fisheye's
+    equidistant k1..k4. `source` says where they came from."""
 
     K: np.ndarray
     width: int
@@ -24,10 +25,15 @@ class CameraModel:
     dist: np.ndarray = field(default_factory=lambda: np.zeros(5))
     source: str = "given"
     is_guess: bool = False
+    model: str = "pinhole"
 
     def __post_init__(self) -> None:
+        if self.model not in ("pinhole", "fisheye"):
+            raise CameraError(f"camera model must be pinhole or fisheye, not {self.model!r}")
         self.K = np.asarray(self.K, dtype=np.float64).reshape(3, 3)
         self.dist = np.asarray(self.dist, dtype=np.float64).ravel()
+        if self.model == "fisheye" and self.dist.size != 4:
+            raise CameraError(f"a fisheye camera has 4 distortion values, not {self.dist.size}")
         if self.width <= 0 or self.height <= 0:
             raise CameraError(f"camera image size {self.width}x{self.height} is not valid")
         if not np.all(np.isfinite(self.K)) or self.K[0, 0] <= 0 or self.K[1, 1] <= 0:
@@ -82,7 +88,8 @@ class CameraModel:
         # pixel centres: x' + 0.5 = s (x + 0.5)
         K[0, 2] = sx * (self.K[0, 2] + 0.5) - 0.5
         K[1, 2] = sy * (self.K[1, 2] + 0.5) - 0.5
-        return CameraModel(K, width, height, self.dist.copy(), self.source, self.is_guess)
+        return CameraModel(K, width, height, self.dist.copy(), self.source, self.is_guess,
+                           self.model)
 
     def check_frame_size(self, width: int, height: int) -> None:
         """Raise CameraError when frames of this size cannot come from this camera."""
@@ -95,12 +102,15 @@ class CameraModel:
         if not self.has_distortion or len(pts) == 0:
             return np.asarray(pts, dtype=np.float64)
         p = np.asarray(pts, dtype=np.float64).reshape(-1, 1, 2)
+        if self.model == "fisheye":
+            return cv2.fisheye.undistortPoints(p, self.K, self.dist, P=self.K).reshape(-1, 2)
         return cv2.undistortPoints(p, self.K, self.dist, P=self.K).reshape(-1, 2)
 
     def to_dict(self) -> dict:
         return {
             "source": self.source,
             "is_guess": self.is_guess,
+            "model": self.model,
             "width": self.width,
             "height": self.height,
             "fx": self.fx,
