@@ -185,3 +185,14 @@ def test_config_validation():
                 dict(camera_height=-1.0), dict(quantile=1.5)):
         with pytest.raises(ConfigError):
             SpeedConfig(**bad).validate()
+
+
+def test_speed_config_round_trips_through_toml(tmp_path):
+    from dashvo.config import Config, config_to_toml, load_config
+
+    path = tmp_path / "c.toml"
+    path.write_text(config_to_toml(Config()))
+    assert load_config(path).speed == SpeedConfig()
+    path.write_text('[speed]\ncombine = "quantile"\ncamera_height = 1.5\nhorizon = "foe"\n')
+    cfg = load_config(path).speed
+    assert (cfg.combine, cfg.camera_height, cfg.horizon) == ("quantile", 1.5, "foe")

@@ -95,6 +95,7 @@ class Speedometer:
             self.horizon_source = ("focus of expansion of the road points "
                                    f"(prior: {self.horizon_source})")
         self._prior_horizon = self.ground.horizon_row
+        self._estimate_every = 2 if self._foe is not None else 5  # frames between estimates
         self._scale = 1.0 if self.height is None else self.height
         self._rng = np.random.default_rng(cfg.seed)
         self._coords: np.ndarray | None = None
@@ -138,7 +139,7 @@ class Speedometer:
             self._last_speed = smoothed
         self._sample(image, frame.time)
         est = self._horizon_est or self._foe
-        if est is not None and self._frame % 5 == 4:
+        if est is not None and self._frame % self._estimate_every == self._estimate_every - 1:
             vh = est.estimate()
             if vh is not None:
                 pitch = pitch_from_horizon(vh, self.camera.fy, self.camera.cy)
