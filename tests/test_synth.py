@@ -88,29 +88,57 @@ def _project(K, T_wc, pts):
     return uv[:, :2] / uv[:, 2:3], pc[:, 2]
 
 
-def test_lane_markings_land_where_the_pose_says(drive_dir):
-    """Project the solid edge line (from the seeded road) with the written pose and K:
-    the image is bright there and darker asphalt half a metre towards the lane."""
-    K = read_camera(drive_dir / "camera.yaml").K
-    poses = read_kitti(drive_dir / "poses.txt").poses
-    drive = make_drive(np.random.default_rng(7), 4.0, 10.0, height=1.5)
-    np.testing.assert_allclose(drive.poses, poses, atol=1e-6)
+def _edge_line_contrast(folder, seed: int, duration: float, fps: float):
+    """Project the solid right edge line (from the seeded road) with the written poses and
+    K; return the image values on it and half a metre towards the lane."""
+    K = read_camera(folder / "camera.yaml").K
+    poses = read_kitti(folder / "poses.txt").poses
+    meta = json.loads((folder / "metadata.json").read_text())
+    M = np.array(meta["world_from_level"])
+    drive = make_drive(np.random.default_rng(seed), duration, fps, height=1.5)
     d_line = ROAD_WIDTH / 2 - 0.3  # right edge line, as drawn by the scene
+    n_gp, d_gp = np.array(meta["ground_plane_world"]["normal"]), \
+        meta["ground_plane_world"]["offset"]
+    w, h = meta["width"], meta["height"]
     bright, dark = [], []
     for i in range(0, len(poses), 5):
-        img = cv2.imread(str(drive_dir / "image_0" / f"{i:06d}.png"), cv2.IMREAD_GRAYSCALE)
+        img = cv2.imread(str(folder / "image_0" / f"{i:06d}.png"), cv2.IMREAD_GRAYSCALE)
         s = drive.s[i] + np.arange(6.0, 14.0, 0.5)
         for d, sink in ((d_line, bright), (d_line - 0.5, dark)):
             xz = drive.road.offset(s, d)
-            pts = np.stack([xz[:, 0], np.full(len(s), 1.5), xz[:, 1]], 1)
+            level = np.stack([xz[:, 0], np.full(len(s), 1.5), xz[:, 1]], 1)
+            pts = level @ M[:3, :3].T + M[:3, 3]  # into the written world frame
+            np.testing.assert_allclose(pts @ n_gp, d_gp, atol=1e-6)  # on the ground plane
             uv, z = _project(K, poses[i], pts)
-            ok = (z > 0) & (uv[:, 0] >= 0) & (uv[:, 0] < 639) & (uv[:, 1] < 359)
+            ok = (z > 0) & (uv[:, 0] >= 0) & (uv[:, 0] < w - 1) & (uv[:, 1] >= 0) \
+                & (uv[:, 1] < h - 1)
             u, v = np.round(uv[ok]).astype(int).T
             sink += list(img[v, u].astype(float))
-    bright, dark = np.array(bright), np.array(dark)
+    return np.array(bright), np.array(dark)
+
+
+def test_lane_markings_land_where_the_pose_says(drive_dir):
+    bright, dark = _edge_line_contrast(drive_dir, 7, 4.0, 10.0)
     assert len(bright) > 50
     assert np.median(bright) > np.median(dark) + 40
     assert np.mean(bright > dark.mean() + 25) > 0.8
+
+
+def test_pitched_shaking_camera_is_consistent(tmp_path):
+    out = tmp_path / "tilt"
+    synthesize(out, seed=5, duration=3.0, fps=10.0, width=640, height=360, workers=1,
+               pitch_deg=5.0, shake_deg=1.5)
+    meta = json.loads((out / "metadata.json").read_text())
+    assert meta["camera_pitch_deg"] == 5.0
+    poses = read_kitti(out / "poses.txt").poses
+    np.testing.assert_allclose(poses[0], np.eye(4), atol=1e-9)
+    # the camera centre stays 1.5 m above the ground plane
+    n_gp, d_gp = np.array(meta["ground_plane_world"]["normal"]), \
+        meta["ground_plane_world"]["offset"]
+    np.testing.assert_allclose(d_gp - poses[:, :3, 3] @ n_gp, 1.5, atol=1e-6)
+    bright, dark = _edge_line_contrast(out, 5, 3.0, 10.0)
+    assert len(bright) > 30
+    assert np.median(bright) > np.median(dark) + 40
 
 
 def test_render_speed(tmp_path):

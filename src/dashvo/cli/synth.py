@@ -23,6 +23,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="horizontal field of view, degrees (default 70)")
     p.add_argument("--camera-height", type=float, default=1.5, metavar="M",
                    help="camera height above the road, m (default 1.5)")
+    p.add_argument("--pitch", type=float, default=0.0, metavar="DEG",
+                   help="camera pitch, down positive, degrees (default 0: level)")
+    p.add_argument("--shake", type=float, default=0.0, metavar="DEG",
+                   help="smooth pitch bumps of up to DEG degrees (and half in roll; default 0)")
     p.add_argument("--video", action="store_true", help="write drive.mp4 instead of PNGs")
     p.add_argument("--workers", type=int, help="render processes (default: CPU count)")
     p.add_argument("--overwrite", action="store_true", help="write into a non-empty folder")
@@ -48,7 +52,8 @@ def run(args: argparse.Namespace) -> int:
     res = synthesize(args.out, seed=args.seed, duration=args.duration, fps=args.fps,
                      width=args.width, height=args.height, video=args.video,
                      overwrite=args.overwrite, hfov_deg=args.hfov,
-                     cam_height=args.camera_height, workers=args.workers, progress=progress)
+                     cam_height=args.camera_height, workers=args.workers,
+                     pitch_deg=args.pitch, shake_deg=args.shake, progress=progress)
     if not args.quiet and sys.stderr.isatty():
         print(file=sys.stderr)
     print(f"synth: {res.frames} frames ({res.frames / res.fps:.1f} s at {res.fps:g} fps), "

@@ -54,10 +54,13 @@ def _check(duration: float, fps: float, width: int, height: int, video: bool) ->
 
 def _render_chunk(args: tuple[int, int, str | None]) -> list[np.ndarray] | int:
     start, stop, folder = args
-    r, poses = _WORKER["renderer"], _WORKER["poses"]
+    r, poses, tilts = _WORKER["renderer"], _WORKER["poses"], _WORKER["tilts"]
     out = []
     for i in range(start, stop):
-        img = r.render(poses[i], frame_seed=i)
+        if tilts is None:
+            img = r.render(poses[i], frame_seed=i)
+        else:
+            img = r.render(poses[i], tilts[i], frame_seed=i)
         if folder is None:
             out.append(img)
         else:
@@ -71,19 +74,24 @@ def synthesize(out_dir: str | os.PathLike, seed: int = 0, duration: float = 60.0
                fps: float = 20.0, width: int = 640, height: int = 360, video: bool = False,
                overwrite: bool = False, hfov_deg: float = 70.0, cam_height: float = 1.5,
                workers: int | None = None, noise_sigma: float = 1.0,
+               pitch_deg: float = 0.0, shake_deg: float = 0.0,
                progress: Callable[[int, int], None] | None = None) -> SynthResult:
     """Render a drive of `duration` s at `fps` into `out_dir`.
 
     Writes image_0/NNNNNN.png (or drive.mp4 with `video`), poses.txt (KITTI, T_wc of the
     camera, world = first camera frame), groundtruth.tum, times.txt, calib.txt, camera.yaml
-    and metadata.json. The same `seed` gives the same files.
+    and metadata.json. The same `seed` gives the same files. `pitch_deg` tilts the camera
+    down (constant), `shake_deg` adds smooth bumps in pitch (and half of it in roll).
     """
     from dashvo.synth.path import make_drive
     from dashvo.synth.render import Renderer
     from dashvo.synth.scene import build_scene
+    from dashvo.synth.tilt import TiltedRenderer, camera_tilt, tilt_rotation
     from dashvo.synth.writer import VideoWriter, write_side_files
 
     _check(duration, fps, width, height, video)
+    if not (-20 <= pitch_deg <= 20 and 0 <= shake_deg <= 5):
+        raise ConfigError("pitch must be within +-20 degrees and shake within 0..5 degrees")
     out = prepare_output_dir(out_dir, overwrite)
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
@@ -91,9 +99,24 @@ def synthesize(out_dir: str | os.PathLike, seed: int = 0, duration: float = 60.0
     scene = build_scene(rng, drive.road)
     cam = CameraModel.from_fov(width, height, hfov_deg)
     cam.source = f"dashvo synth (seed {seed})"
-    renderer = Renderer(scene, cam.K, width, height, cam_height, noise_sigma)
-    t1 = time.perf_counter()
     n = len(drive.times)
+    tilts = None
+    out_poses = drive.poses
+    if pitch_deg or shake_deg:
+        pitch, roll = camera_tilt(np.random.default_rng([seed, 1]), n, fps, pitch_deg,
+                                  shake_deg)
+        tilts = np.array([tilt_rotation(p, r) for p, r in zip(pitch, roll)])
+        renderer = TiltedRenderer(scene, cam.K, width, height, cam_height,
+                                  float(np.abs(pitch).max()), float(np.abs(roll).max()),
+                                  noise_sigma)
+        actual = drive.poses.copy()
+        actual[:, :3, :3] = drive.poses[:, :3, :3] @ tilts
+        out_poses = np.linalg.inv(actual[0]) @ actual  # world = first camera frame
+    else:
+        renderer = Renderer(scene, cam.K, width, height, cam_height, noise_sigma)
+    world_from_level = out_poses[0] @ np.linalg.inv(drive.poses[0]) if tilts is None else \
+        np.linalg.inv(actual[0])
+    t1 = time.perf_counter()
     n_workers = max(1, min(workers or (os.cpu_count() or 1), 8))
     chunk = max(8, min(64, n // (4 * n_workers) + 1))
     jobs = [(s, min(n, s + chunk)) for s in range(0, n, chunk)]
@@ -105,7 +128,7 @@ def synthesize(out_dir: str | os.PathLike, seed: int = 0, duration: float = 60.0
     else:
         folder = out / "image_0"
         folder.mkdir(exist_ok=True)
-    _WORKER.update(renderer=renderer, poses=drive.poses)
+    _WORKER.update(renderer=renderer, poses=drive.poses, tilts=tilts)
     done = 0
     ok = False
     try:
@@ -123,7 +146,9 @@ def synthesize(out_dir: str | os.PathLike, seed: int = 0, duration: float = 60.0
         if vw is not None:
             vw.close(ok)
     t2 = time.perf_counter()
-    pos = drive.poses[:, :3, 3]
+    pos = out_poses[:, :3, 3]
+    n_ground = world_from_level[:3, :3] @ np.array([0.0, 1.0, 0.0])
+    d_ground = cam_height + float(n_ground @ world_from_level[:3, 3])
     length = float(np.linalg.norm(np.diff(pos, axis=0), axis=1).sum())
     meta = {
         "generator": "dashvo synth",
@@ -135,10 +160,14 @@ def synthesize(out_dir: str | os.PathLike, seed: int = 0, duration: float = 60.0
         "height": height,
         "hfov_deg": hfov_deg,
         "camera_height_m": cam_height,
-        "camera_pitch_deg": 0.0,
-        "camera_roll_deg": 0.0,
-        "ground_plane": "y = +camera_height_m in the world frame (x right, y down, z forward)",
-        "world_frame": "first camera frame",
+        "camera_pitch_deg": pitch_deg,
+        "camera_shake_deg": shake_deg,
+        "ground_plane_world": {"normal": n_ground.round(12).tolist(),
+                               "offset": round(d_ground, 12),
+                               "meaning": "normal . X = offset for ground points X (world "
+                                          "frame); the normal points down"},
+        "world_frame": "first camera frame (x right, y down, z forward)",
+        "world_from_level": world_from_level.round(12).tolist(),
         "path_length_m": round(length, 3),
         "speed_mps": {"min": round(float(drive.speeds.min()), 3),
                       "max": round(float(drive.speeds.max()), 3),
@@ -151,7 +180,7 @@ def synthesize(out_dir: str | os.PathLike, seed: int = 0, duration: float = 60.0
         "render_seconds": round(t2 - t1, 3),
         "workers": n_workers,
     }
-    files = write_side_files(out, drive.times, drive.poses, cam, meta)
+    files = write_side_files(out, drive.times, out_poses, cam, meta)
     files["video" if video else "images"] = str(out / "drive.mp4") if video else str(folder)
     return SynthResult(out, n, fps, length, t1 - t0, t2 - t1, files)
 

@@ -22,6 +22,19 @@ FOG_M = 220.0
 SKY = 205.0
 
 
+def noise_bank(width: int, height: int, sigma: float) -> np.ndarray:
+    """Fixed Gaussian sensor noise (4, H, W + 64) that frames take shifted slices of."""
+    bank = np.random.default_rng(12345).standard_normal((4, height, width + 64))
+    return (bank * sigma).astype(np.float32)
+
+
+def add_noise(img: np.ndarray, bank: np.ndarray, frame_seed: int | None) -> None:
+    """Add frame `frame_seed`'s slice of the noise bank to `img` (H, W) in place."""
+    k = 0 if frame_seed is None else int(frame_seed)
+    off = (k * 37) % 64
+    img += bank[k % 4, :, off: off + img.shape[1]]
+
+
 def _row_terms(m: MipChain, level: np.ndarray) -> list:
     """Per-row constants of the two mip levels blended at fractional `level` (R,)."""
     level = np.clip(level, 0, m.levels - 1)
@@ -93,8 +106,7 @@ class Renderer:
         fog = np.exp(-np.sqrt(Zc[:, None] ** 2 + Xc**2) / FOG_M)
         self.g_fog = fog.astype(np.float32)
         self.g_haze = (SKY * (1 - fog)).astype(np.float32)
-        bank = np.random.default_rng(12345).standard_normal((4, height, width + 64))
-        self.noise_bank = (bank * noise_sigma).astype(np.float32)
+        self.noise_bank = noise_bank(width, height, noise_sigma)
         self.col_map = np.broadcast_to(u[None, :], (height, width)).astype(np.float32)
         sky = SKY - 25.0 * np.clip((self.cy - v) / max(self.cy, 1.0), 0, 1)
         self.sky = np.repeat(sky[:, None], width, 1).astype(np.float32)
@@ -171,6 +183,13 @@ class Renderer:
 
     def render(self, pose: np.ndarray, frame_seed: int | None = None) -> np.ndarray:
         """(H, W) uint8 image seen from T_wc `pose` (level camera at the scene height)."""
+        img = self.render_float(pose)
+        if self.noise > 0:
+            add_noise(img, self.noise_bank, frame_seed)
+        return np.clip(img + 0.5, 0, 255).astype(np.uint8)
+
+    def render_float(self, pose: np.ndarray) -> np.ndarray:
+        """(H, W) float32 image, 0..255, without sensor noise."""
         C = pose[:3, 3]
         psi = math.atan2(pose[0, 2], pose[2, 2])
         img = self.sky.copy()
@@ -181,11 +200,7 @@ class Renderer:
         cast = self._cast(C, psi)
         if cast is not None:
             self._walls(img, cast)
-        if self.noise > 0:  # sensor noise: a shifted slice of a fixed bank, per frame
-            k = 0 if frame_seed is None else int(frame_seed)
-            off = (k * 37) % 64
-            img += self.noise_bank[k % 4, :, off: off + self.w]
-        return np.clip(img + 0.5, 0, 255).astype(np.uint8)
+        return img
 
     def _walls(self, img: np.ndarray, cast) -> None:
         """Composite the wall layers: per pixel the nearest layer covering it, then one

@@ -32,7 +32,8 @@ def write_side_files(out: Path, times: np.ndarray, poses: np.ndarray, cam: Camer
     row = " ".join(f"{v:.12e}" for v in P)
     write_text_atomic(files["calib"], f"P0: {row}\nP1: {row}\n")
     with atomic_path(files["camera"]) as tmp:
-        write_camera(tmp, cam, {"camera_height_m": float(metadata["camera_height_m"])})
+        write_camera(tmp, cam, {"camera_height_m": float(metadata["camera_height_m"]),
+                                "camera_pitch_deg": float(metadata["camera_pitch_deg"])})
     write_text_atomic(files["metadata"], json.dumps(metadata, indent=2) + "\n")
     return {k: str(v) for k, v in files.items()}
 
