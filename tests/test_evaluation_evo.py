@@ -107,9 +107,19 @@ def test_rpe_frames_matches_evo(data_dir):
             assert getattr(ours, key) == pytest.approx(theirs[key], rel=REL), key
 
 
-def test_euroc_reader_and_time_association(data_dir):
+def test_euroc_reader_and_time_association_match_evo(data_dir):
+    file_interface = pytest.importorskip("evo.tools.file_interface")
+    from evo.core import metrics, sync
+
     d = data_dir / "trajectories" / "evo"
     res = evaluate_files(d / "V102.txt", d / "V102_groundtruth.csv", EvalOptions(align="se3"))
     assert res.association == "time"
-    assert res.n_pairs > 50
-    assert np.isfinite(res.ate.stats.rmse) and res.ate.stats.rmse < 1.0
+    r = file_interface.read_euroc_csv_trajectory(str(d / "V102_groundtruth.csv"))
+    e = file_interface.read_tum_trajectory_file(str(d / "V102.txt"))
+    r, e = sync.associate_trajectories(r, e, max_diff=0.01)
+    assert res.n_pairs == e.num_poses
+    e.align(r)
+    m = metrics.APE(metrics.PoseRelation.translation_part)
+    m.process_data((r, e))
+    _check(res.ate.stats, m.get_all_statistics())
+    assert np.isfinite(res.sim3_scale)
