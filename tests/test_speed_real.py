@@ -94,11 +94,25 @@ def test_kitti_median_beats_the_papers_maximum_on_speed(kitti):
     assert errs["median"] < errs["max"]
 
 
-def test_kitti_principal_point_horizon_is_biased(kitti):
-    """Known limitation: with the horizon at the principal point (no pitch given) KITTI's
-    speeds read 25-40% fast, because its camera looks 1.2 deg down at the road."""
+def test_kitti_without_pitch_horizon_from_focus_of_expansion(kitti):
+    """No pitch given: the horizon moves to the road points' focus of expansion once it
+    settles (~frame 20 of 51). speed.csv (finish(), recomputed with that horizon) meets the
+    criteria; the causal speeds of the first frames still use the principal point."""
     frames, cam, times, poses = kitti
-    _, causal, _ = run(frames, cam, SpeedConfig(), camera_height=KITTI_HEIGHT)
+    meter, causal, final = run(frames, cam, SpeedConfig(), camera_height=KITTI_HEIGHT)
+    assert meter.describe()["horizon_source"].startswith("focus of expansion")
+    assert 105 < meter.ground.horizon_row < 118  # direction of travel: row 109.5
+    err, medrel, _ = kitti_errors(final, times, poses)
+    assert abs(err) < 0.10 and medrel < 0.15
+    err, medrel, _ = kitti_errors(causal, times, poses)
+    assert abs(err) < 0.30
+
+
+def test_kitti_principal_point_horizon_is_biased(kitti):
+    """Known limitation: with the horizon kept at the principal point KITTI's speeds read
+    25-40% fast, because its camera looks 1.2 deg down at the road."""
+    frames, cam, times, poses = kitti
+    _, causal, _ = run(frames, cam, SpeedConfig(horizon="principal"), camera_height=KITTI_HEIGHT)
     err, _, _ = kitti_errors(causal, times, poses)
     assert 0.1 < err < 0.6
 
@@ -122,11 +136,16 @@ def test_gopro_relative_speed_follows_gps(gopro):
     assert meter.unit_free
     c = compare_speed(causal, track.t, track.speed2d)
     assert c["n_compared"] > 250
-    assert c["smoothed"]["correlation"] > 0.5
+    # the focus of expansion of a swaying walker moves the horizon while running: the causal
+    # speed changes scale there; speed.csv is recomputed with the final horizon
+    assert c["smoothed"]["correlation"] > 0.35
     cf = compare_speed(final, track.t, track.speed2d)
-    assert cf["smoothed"]["correlation"] > 0.5
+    assert cf["smoothed"]["correlation"] > 0.6
     s = speed_summary(causal, unit_free=True, settings=meter.describe())
     assert "unit-free" in s["unit"]
+    # with the horizon kept at the principal point the causal speed follows GPS as well
+    _, causal, _ = run(frames, cam, SpeedConfig(horizon="principal"))
+    assert compare_speed(causal, track.t, track.speed2d)["smoothed"]["correlation"] > 0.5
 
 
 @pytest.fixture(scope="module")
@@ -137,12 +156,15 @@ def dashcam(data_dir):
 
 
 def test_dashcam_runs_and_is_steady(dashcam):
+    """Default settings, 1.3 m: the horizon settles near the lane lines' vanishing row
+    (~256) and the highway speed reads 15-20 m/s (the focal length is a 70 deg guess)."""
     frames, cam = dashcam
-    _, causal, final = run(frames, cam, SpeedConfig(), camera_height=1.3)
+    meter, causal, final = run(frames, cam, SpeedConfig(), camera_height=1.3)
     sm = np.array([s.smoothed for s in final])
     assert np.all(np.isfinite(sm)) and np.all(sm >= 0)
     assert sum(s.flag == "ok" for s in causal) > 0.9 * len(causal)
-    assert np.median(sm) > 3.0
+    assert abs(meter.ground.horizon_row - 256) < 10
+    assert 12.0 < np.median(sm) < 35.0
 
 
 def test_dashcam_highway_speed_with_foe_horizon(dashcam):
@@ -160,5 +182,5 @@ def test_dashcam_highway_speed_with_foe_horizon(dashcam):
                    "this clip: speeds read ~7 m/s instead of ~25-30 m/s")
 def test_dashcam_highway_speed_with_principal_point_horizon(dashcam):
     frames, cam = dashcam
-    _, _, final = run(frames, cam, SpeedConfig(), camera_height=1.35)
+    _, _, final = run(frames, cam, SpeedConfig(horizon="principal"), camera_height=1.35)
     assert 20.0 < float(np.median([s.smoothed for s in final])) < 35.0

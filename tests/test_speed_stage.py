@@ -85,7 +85,10 @@ def test_unit_free_speed_is_metric_over_height(camera, drive):
     np.testing.assert_allclose(metric, 1.5 * free, rtol=1e-9)
     assert u.unit_free and not m.unit_free
     summary = speed_summary(u.finish(), unit_free=True, settings=u.describe())
-    assert "unit-free" in summary["unit"] and summary["horizon_source"] == "principal point"
+    assert "unit-free" in summary["unit"]
+    # a level camera driving straight: the focus of expansion is the principal point
+    assert summary["horizon_source"].startswith("focus of expansion")
+    assert summary["horizon_row_px"] == pytest.approx(camera.cy, abs=3)
     assert summary["height_source"] == "unknown (unit-free)"
 
 
@@ -108,6 +111,9 @@ def test_pitch_found_while_running(camera):
     sm = np.array([meter.update(f).smoothed for f in frames[5:]])
     assert np.median(sm[10:]) == pytest.approx(8.0, rel=0.1)
     assert meter.describe()["horizon_source"] == "camera pitch 6.00 deg from essential matrix"
+    # speed.csv's speeds are recomputed with the pitch, the first frames too
+    final = np.array([s.smoothed for s in meter.finish()])
+    assert np.median(final[3:15]) == pytest.approx(8.0, rel=0.1)
     fixed = Speedometer(camera, SpeedConfig(horizon="principal"), camera_height=1.4)
     assert not fixed.set_pitch(6.0)
     assert not Speedometer(camera, SpeedConfig(), 1.4, camera_pitch_deg=2.0).set_pitch(6.0)

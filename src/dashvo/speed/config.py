@@ -32,7 +32,8 @@ class SpeedConfig:
     # 0 and no preset: unit-free speed in camera heights per second.
     camera_height: float = 0.0
     height_preset: str = ""  # a key of HEIGHT_PRESETS, e.g. "car-dashcam"; never applied silently
-    # Horizon: "auto" = from the camera pitch when one is given, else the principal point row;
+    # Horizon: "auto" = from the camera pitch when one is given, else the principal point row
+    # until the focus of expansion of the road points settles (as "foe"), then that;
     # "principal"; "pitch" (camera_pitch_deg, positive = camera tilted down); "row" (horizon_row);
     # "estimate": fitted to the road points' motion (starts from the principal point, or the
     # pitch when one is given; searched within horizon_search of the image height around it);

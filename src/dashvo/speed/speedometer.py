@@ -67,8 +67,10 @@ class Speedometer:
 
     `camera` is at the processing size of the frames. `camera_height` (m) makes the speed
     metric; without it (and without `cfg.camera_height` or `cfg.height_preset`) the speed is in
-    camera heights per second ("unit-free"). `camera_pitch_deg` (positive = tilted down) moves
-    the horizon when `cfg.horizon` is "auto" or "pitch".
+    camera heights per second ("unit-free"). `camera_pitch_deg` (positive = tilted down) sets
+    the horizon when `cfg.horizon` is "auto" or "pitch"; with "auto" and no pitch the horizon
+    starts at the principal point and moves to the focus of expansion of the road points once
+    that settles (or to a pitch given later by `set_pitch`).
     """
 
     def __init__(self, camera: CameraModel, cfg: SpeedConfig, camera_height: float | None = None,
@@ -88,12 +90,12 @@ class Speedometer:
             self._horizon_est = HorizonEstimator(vh - span, vh + span)
             self.horizon_source = f"estimated from road points (prior: {self.horizon_source})"
         self._foe: FoeHorizon | None = None
-        if cfg.horizon == "foe":
+        self._foe_frame: int | None = None  # frame at which the FOE horizon was first used
+        if cfg.horizon == "foe" or (cfg.horizon == "auto" and camera_pitch_deg is None):
             span = cfg.horizon_search * camera.height
             vh = self.ground.horizon_row
             self._foe = FoeHorizon(vh - span, vh + span, cfg.foe_tolerance * camera.height)
-            self.horizon_source = ("focus of expansion of the road points "
-                                   f"(prior: {self.horizon_source})")
+            self._prior_source = self.horizon_source
         self._prior_horizon = self.ground.horizon_row
         self._estimate_every = 2 if self._foe is not None else 5  # frames between estimates
         self._scale = 1.0 if self.height is None else self.height
@@ -112,6 +114,10 @@ class Speedometer:
         self._smoothed: list[float] = []
         self._n: list[int] = []
         self._flags: list[str] = []
+        # per frame, the rows behind its speeds: (n, 4) float32 of v0, v1, dt, v_previous
+        self._meas: list[np.ndarray] = []
+        self._dt: list[float] = []
+        self._frame_meas: list[tuple[float, float, float, float]] = []
 
     # -- public -------------------------------------------------------------------------
 
@@ -141,10 +147,14 @@ class Speedometer:
         est = self._horizon_est or self._foe
         if est is not None and self._frame % self._estimate_every == self._estimate_every - 1:
             vh = est.estimate()
+            if vh is not None and self._foe is not None:
+                if self._foe_frame is None:
+                    self._foe_frame = self._frame
+                self.horizon_source = (f"focus of expansion of the road points (used from frame "
+                                       f"{self._foe_frame}; before: {self._prior_source})")
             if vh is not None:
-                pitch = pitch_from_horizon(vh, self.camera.fy, self.camera.cy)
-                self.ground = GroundModel(self.camera.fy, self.camera.cy, 1.0, pitch)
-                self.pitch_deg = math.degrees(pitch)
+                self._move_horizon(math.degrees(pitch_from_horizon(vh, self.camera.fy,
+                                                                   self.camera.cy)))
         self._last_time = frame.time
         raw_out = raw if ok else (smoothed if np.isfinite(smoothed) else 0.0)
         sm_out = smoothed if np.isfinite(smoothed) else 0.0
@@ -155,40 +165,79 @@ class Speedometer:
         self._smoothed.append(sample.smoothed)
         self._n.append(sample.n_points)
         self._flags.append(sample.flag)
+        self._meas.append(np.array(self._frame_meas, dtype=np.float32).reshape(-1, 4))
+        self._dt.append(float("nan") if dt_frame is None else dt_frame)
         return sample
 
     def finish(self) -> list[SpeedSample]:
-        """All frames again with a centred moving average (same window, no latency) as
-        `smoothed`; frames before the first measurement get the first smoothed speed. For
-        speed.csv; the pipeline integrates with the causal speeds from update()."""
+        """All frames again, for speed.csv: every frame's speed recomputed from the rows it
+        was measured from with the final horizon (the horizon may have moved while running:
+        `set_pitch`, "foe", "estimate"), and smoothed with a centred moving average (same
+        window, no latency); frames before the first measurement get the first speed. The
+        pipeline integrates with the causal speeds from update() instead."""
         if not self._times:
             return []
         t = np.array(self._times)
-        raw = np.array(self._raw)
+        raw = np.array([self._recompute(m, dt) for m, dt in zip(self._meas, self._dt,
+                                                                 strict=True)])
+        n = [int(np.isfinite(self._point_speeds(m)).sum()) for m in self._meas]
         valid = np.isfinite(raw)
         centred = centred_moving_average(t, raw, valid, self.cfg.smooth_seconds)
         centred = fill_carried(centred) * self._scale
         raw_filled = fill_carried(np.where(valid, raw, np.nan)) * self._scale
         return [
-            SpeedSample(float(t[i]), float(raw_filled[i] if not valid[i] else raw[i] * self._scale),
-                        float(centred[i]), self._n[i], self._flags[i])
+            SpeedSample(float(t[i]), float(raw_filled[i]), float(centred[i]), n[i],
+                        "ok" if valid[i] else "carried")
             for i in range(len(t))
         ]
+
+    def _point_speeds(self, m: np.ndarray) -> np.ndarray:
+        """Speeds (height units/s) of one frame's measurements `m` (n, 4) with the current
+        horizon; NaN where out of bounds."""
+        if len(m) == 0:
+            return np.zeros(0)
+        s = self.ground.speed(m[:, 0].astype(np.float64), m[:, 1].astype(np.float64),
+                              m[:, 2].astype(np.float64))
+        return np.where(np.abs(s) <= self.cfg.max_speed, s, np.nan)
+
+    def _recompute(self, m: np.ndarray, dt: float) -> float:
+        cfg = self.cfg
+        raw = float("nan")
+        if cfg.combine == "fit" and len(m) and np.isfinite(dt) and dt > 0:
+            k, _ = fit_rate_and_shift(m[:, 3].astype(np.float64), m[:, 1].astype(np.float64),
+                                      self.ground.horizon_row)
+            if np.isfinite(k) and abs(k * self.ground.f / dt) <= cfg.max_speed:
+                raw = k * self.ground.f / dt
+        if not np.isfinite(raw):
+            method = "median" if cfg.combine == "fit" else cfg.combine
+            raw = combine_speeds(self._point_speeds(m), method, cfg.trim, cfg.quantile)
+        if np.isfinite(raw) and not cfg.allow_reverse:
+            raw = max(raw, 0.0)
+        return raw
 
     def set_pitch(self, pitch_deg: float, source: str = "essential matrix") -> bool:
         """Move the horizon to a camera pitch (deg, positive = tilted down) found while running,
         e.g. from the direction of travel of the essential matrices: the pitch is
         `degrees(atan2(-t_y, t_z))` of the camera-frame translation direction. Applies only
         with `horizon = "auto"` and no pitch given at construction; returns whether it did.
-        The road region stays where it was set up."""
+        The road region is moved only if the new horizon reaches into it."""
         if self.cfg.horizon != "auto" or self._pitch_given:
             return False
+        self._foe = None  # a pitch from the motion estimates wins over the road points' FOE
         if not -60.0 < pitch_deg < 60.0:
             raise ConfigError(f"camera pitch must be between -60 and 60 degrees, not {pitch_deg}")
-        self.pitch_deg = float(pitch_deg)
-        self.ground = GroundModel(self.camera.fy, self.camera.cy, 1.0, math.radians(pitch_deg))
+        self._move_horizon(float(pitch_deg))
         self.horizon_source = f"camera pitch {pitch_deg:.2f} deg from {source}"
         return True
+
+    def _move_horizon(self, pitch_deg: float) -> None:
+        """Use a new camera pitch. The road region is set up again only when the new horizon
+        reaches into it (a region moved up towards the horizon measured worse on KITTI)."""
+        self.pitch_deg = pitch_deg
+        self.ground = GroundModel(self.camera.fy, self.camera.cy, 1.0, math.radians(pitch_deg))
+        if self._mask is not None and self.ground.horizon_row + 2 > self._row_lo:
+            h, w = self._mask.shape
+            self._setup_region(w, h)
 
     def describe(self) -> dict:
         """Settings that `speed_summary` reports: unit, height and horizon sources, region."""
@@ -197,7 +246,8 @@ class Speedometer:
             "unit_free": self.unit_free,
             "camera_height_m": self.height,
             "height_source": self.height_source,
-            "horizon_source": self.horizon_source,
+            "horizon_source": self.horizon_source if self._foe is None or self._foe_frame
+            is not None else f"{self.horizon_source} (focus of expansion did not settle)",
             "horizon_row_px": round(self.ground.horizon_row, 2),
             "prior_horizon_row_px": round(self._prior_horizon, 2),
             "camera_pitch_deg": self.pitch_deg,
@@ -272,6 +322,7 @@ class Speedometer:
         cfg = self.cfg
         speeds: list[float] = []
         alive: list[_RoadPoint] = []
+        self._frame_meas = []
         for p in self._points:
             if self._frame - p.born >= cfg.max_age:
                 continue
@@ -293,6 +344,8 @@ class Speedometer:
                 p.xy.popleft()
             t0, v0 = p.rows[0]
             t1, v1 = p.rows[-1]
+            if t1 > t0:
+                self._frame_meas.append((v0, v1, t1 - t0, p.rows[-2][1]))
             s = float(self.ground.speed(v0, v1, t1 - t0)) if t1 > t0 else float("nan")
             if np.isfinite(s) and abs(s) <= cfg.max_speed:
                 p.speed = s
