@@ -40,7 +40,8 @@ def test_image_folder_with_times_or_fps(tmp_path):
     src = open_source(tmp_path, 800, fps=5.0)
     assert [f.time for f in src] == pytest.approx([0, 0.2, 0.4])
     (tmp_path / "times.txt").write_text("10.0\n10.5\n11.5\n")
-    assert [f.time for f in open_source(tmp_path)] == pytest.approx([0, 0.5, 1.5])
+    # times.txt keeps its own clock, so estimates line up with the dataset's ground truth
+    assert [f.time for f in open_source(tmp_path)] == pytest.approx([10.0, 10.5, 11.5])
 
 
 @pytest.mark.parametrize("make, message", [

@@ -55,3 +55,30 @@ def test_missing_ground_truth_file_fails_before_the_run(data_dir, tmp_path, caps
 def test_camera_height_must_be_positive(data_dir, tmp_path, height):
     assert main(["run", str(data_dir / "kitti/snippet_a"), "--out", str(tmp_path / "o"),
                  "--camera-height", height]) == 2
+
+
+def test_image_folder_with_absolute_times_matches_tum_ground_truth(data_dir, tmp_path):
+    """A TUM-style sequence: times.txt on the dataset's clock, ground truth in TUM format."""
+    import shutil
+
+    import numpy as np
+
+    from dashvo.trajectory.poses import rot_to_quat
+
+    seq = tmp_path / "seq"
+    seq.mkdir()
+    images = sorted((data_dir / "kitti/snippet_a/image_0").iterdir())
+    for p in images:
+        shutil.copy(p, seq / p.name)
+    times = 1_300_000_000.0 + 0.1 * np.arange(len(images))
+    np.savetxt(seq / "times.txt", times, fmt="%.6f")
+    gt = np.loadtxt(data_dir / "kitti/snippet_a/poses.txt").reshape(-1, 3, 4)
+    rows = [[t, *T[:, 3], *rot_to_quat(T[:, :3])] for t, T in zip(times, gt)]
+    np.savetxt(tmp_path / "gt.tum", rows, fmt="%.9f")
+    out = tmp_path / "out"
+    assert main(["run", str(seq), "--camera", str(data_dir / "kitti/snippet_a/calib.txt"),
+                 "--ground-truth", str(tmp_path / "gt.tum"), "--out", str(out), "-q"]) == 0
+    est = np.loadtxt(out / "trajectory.tum")
+    assert np.allclose(est[:, 0], times, atol=1e-6)
+    ev = _summary(out)["evaluation"]
+    assert ev["pairs"] == len(images) and ev["ate_m"]["rmse"] < 0.6

@@ -152,7 +152,8 @@ def _read_times(path: Path, n: int) -> np.ndarray:
         raise InputError(f"{path} has {len(times)} timestamps for {n} images")
     if np.any(np.diff(times[:n]) <= 0):
         raise InputError(f"{path}: timestamps must increase")
-    return times[:n] - times[0]
+    # Kept as given, so trajectories carry the dataset's own clock (TUM/EuRoC ground truth).
+    return times[:n]
 
 
 def _natural_key(p: Path) -> list:
