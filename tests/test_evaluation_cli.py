@@ -136,3 +136,17 @@ def test_reader_errors_are_format_errors(tmp_path):
         read_trajectory(tmp_path / "bad.tum")
     with pytest.raises(FormatError, match="unknown trajectory format"):
         read_trajectory(tmp_path / "bad.tum", "g2o")
+
+
+def test_top_down_axes_for_camera_frame_and_z_up_worlds():
+    import numpy as np
+
+    from dashvo.evaluation.plots import top_down_axes
+
+    # a straight drive in a first-camera world that sinks 1.2 m over 60 m: still x-z
+    drive = np.c_[np.linspace(0, -1.0, 50), np.linspace(0, -1.2, 50), np.linspace(0, 60, 50)]
+    assert top_down_axes(drive, np.eye(3)) == (0, 2)
+    # a z-up world (TUM, EuRoC): drop the axis of least spread
+    walk = np.c_[np.linspace(0, 5, 50), np.sin(np.linspace(0, 3, 50)) * 4, np.full(50, 1.5)]
+    tilted = np.array([[0, 0, 1.0], [-1, 0, 0], [0, -1, 0]])
+    assert top_down_axes(walk, tilted) == (0, 1)

@@ -16,8 +16,15 @@ AXES = "xyz"
 PLOT_NAMES = ("trajectories.png", "ate_over_time.png", "kitti_lengths.png")
 
 
-def top_down_axes(ref_pos: np.ndarray) -> tuple[int, int]:
-    """The two axes of largest spread of (N, 3) positions (drops the 'vertical' one)."""
+def top_down_axes(ref_pos: np.ndarray, ref_R0: np.ndarray | None = None) -> tuple[int, int]:
+    """The two ground-plane axes of (N, 3) positions.
+
+    A trajectory whose world is its first camera (KITTI, dashvo: first rotation ~ identity,
+    y down) is seen from above as x-z; any other (TUM, EuRoC: z up) drops its axis of
+    smallest spread. Spread alone would pick y on a straight, slightly sloping drive.
+    """
+    if ref_R0 is not None and np.allclose(ref_R0, np.eye(3), atol=1e-3):
+        return 0, 2
     spread = np.ptp(ref_pos, axis=0)
     a, b = sorted(np.argsort(spread)[1:])
     return int(a), int(b)
@@ -38,10 +45,10 @@ def _figure():
 
 
 def plot_trajectories(ref_pos: np.ndarray, est_pos: np.ndarray, path: Path,
-                      title: str = "") -> Path:
-    """Reference and aligned estimate (N, 3) overlaid, top-down, equal axes."""
+                      title: str = "", ref_R0: np.ndarray | None = None) -> Path:
+    """Reference and aligned estimate (N, 3) overlaid, top-down (see `top_down_axes`)."""
     plt = _figure()
-    a, b = top_down_axes(ref_pos)
+    a, b = top_down_axes(ref_pos, ref_R0)
     fig, ax = plt.subplots(figsize=(7, 7))
     ax.plot(ref_pos[:, a], ref_pos[:, b], "k-", lw=1.5, label="reference")
     ax.plot(est_pos[:, a], est_pos[:, b], "-", color="tab:red", lw=1.2, label="estimate")
@@ -103,7 +110,8 @@ def plot_all(result: EvaluationResult, out_dir: Path) -> list[Path]:
     paths = [
         plot_trajectories(result.ref_poses[:, :3, 3], result.est_poses[:, :3, 3],
                           out_dir / "trajectories.png",
-                          f"trajectories (top-down, align {result.options.align})"),
+                          f"trajectories (top-down, align {result.options.align})",
+                          result.ref_poses[0, :3, :3]),
         plot_error_over_time(result.times, result.ate.errors, out_dir / "ate_over_time.png",
                              "time (s)" if result.association == "time" else "time / frame"),
     ]
