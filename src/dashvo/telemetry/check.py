@@ -36,7 +36,7 @@ def run_gps_check(gps_source: str | os.PathLike, times: np.ndarray, positions: n
     heading summary or None, "outputs": {name: path}, "warnings": [...]}. Raises DashvoError
     when the GPS cannot be used (no track, never locked, no time overlap).
     """
-    from dashvo.telemetry.gpx import VIDEO_SUFFIXES, load_gps_track
+    from dashvo.telemetry.gpx import GOPRO_VIDEO_SUFFIXES, load_gps_track
     from dashvo.telemetry.verify import (
         verification_summary,
         verify_trajectory,
@@ -52,7 +52,7 @@ def run_gps_check(gps_source: str | os.PathLike, times: np.ndarray, positions: n
         from dashvo.telemetry.plots import write_gps_outputs
 
         out["outputs"] = write_gps_outputs(out_dir, res, gps)
-    if video is None and Path(gps_source).suffix.lower() in VIDEO_SUFFIXES:
+    if video is None and Path(gps_source).suffix.lower() in GOPRO_VIDEO_SUFFIXES:
         video = gps_source
     if rotations is not None and video is not None:
         out["rotation"], warnings = run_rotation_check(video, times, rotations)

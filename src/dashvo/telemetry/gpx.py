@@ -26,7 +26,7 @@ from dashvo.telemetry.streams import Telemetry
 
 GPX_NS = "http://www.topografix.com/GPX/1/1"
 DASHVO_NS = "https://github.com/dashvo/dashvo/gpx-extensions/1"
-VIDEO_SUFFIXES = (".mp4", ".mov", ".360", ".lrv")
+GOPRO_VIDEO_SUFFIXES = (".mp4", ".mov", ".360", ".lrv")  # containers GoPro writes GPMF into
 GPMF_SUFFIXES = (".bin", ".raw", ".gpmf")
 
 
@@ -259,7 +259,7 @@ def load_gps_track(source: str | os.PathLike, *, time_offset: float = 0.0,
     if not p.is_file():
         raise InputError(f"GPS source {p}: no such file")
     suffix = p.suffix.lower()
-    if suffix in VIDEO_SUFFIXES or suffix in GPMF_SUFFIXES:
+    if suffix in GOPRO_VIDEO_SUFFIXES or suffix in GPMF_SUFFIXES:
         track = track_from_telemetry(read_telemetry(p), min_fix, max_dop)
     else:
         if suffix == ".gpx":
