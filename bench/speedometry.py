@@ -11,9 +11,9 @@ budget at 30 frames/s (33.3 ms/frame), and the mean number of road points per fr
 
 `--evaluate` prints the accuracy figures instead, over `--seeds` random seeds: KITTI
 snippet_a path-length error and median relative speed error against poses.txt for every
-combination method, with the horizon at the principal point and from the camera's pitch to
-its direction of travel; GoPro max-heromode correlation with GPS5 2D speed; dashcam median
-speed at 1.35 m.
+combination method, with the default horizon (auto: focus of expansion), the principal point,
+and the camera's pitch to its direction of travel; GoPro max-heromode correlation with GPS5
+2D speed; dashcam median speed at 1.35 m.
 """
 
 from __future__ import annotations
@@ -93,11 +93,12 @@ def _runs(frames, cam, seeds: int, **kw):
         yield meter, causal, meter.finish()
 
 
-def _fmt(values) -> str:
+def _fmt(values, sign: bool = True) -> str:
     import numpy as np
 
     v = 100 * np.asarray(values)
-    return f"{np.median(v):+6.1f}% [{v.min():+6.1f}, {v.max():+6.1f}]"
+    f = "+6.1f" if sign else "5.1f"
+    return f"{np.median(v):{f}}% [{v.min():{f}}, {v.max():{f}}]"
 
 
 def evaluate(data: Path, seeds: int) -> None:
@@ -120,18 +121,22 @@ def evaluate(data: Path, seeds: int) -> None:
         poses[k, :, :3].T @ (poses[k + 1, :, 3] - poses[k, :, 3]) for k in range(len(poses) - 1))]))
     print(f"KITTI snippet_a: {len(frames)} frames, ground-truth path {ref_len:.2f} m; camera "
           f"pitch to its direction of travel {pitch:.2f} deg; {seeds} seeds: median [min, max]")
-    print(f"{'horizon':10} {'combine':9} {'path err (causal)':26} {'path err (centred)':26} "
-          f"{'median rel err (causal)':26}")
-    for label, hkw in (("principal", {}), ("pitch", {"camera_pitch_deg": pitch}),
-                       ("foe", {"horizon": "foe"})):
+    print("path = path-length error, speed = median relative speed error; causal = update() "
+          "(integrated by the pipeline), final = finish() (speed.csv)")
+    print(f"{'horizon':10} {'combine':9} {'path causal':24} {'path final':24} "
+          f"{'speed causal':24} {'speed final':24}")
+    for label, hkw in (("auto", {}), ("principal", {"horizon": "principal"}),
+                       ("pitch", {"camera_pitch_deg": pitch})):
         for combine in COMBINES:
-            pe, pc, mr = [], [], []
+            pe, pc, mr, mf = [], [], [], []
             for _, causal, final in _runs(frames, cam, seeds, combine=combine,
                                           camera_height=1.65, **hkw):
                 pe.append(path_length(causal) / ref_len - 1)
                 pc.append(path_length(final) / ref_len - 1)
                 mr.append(compare_speed(causal, rt, rs)["smoothed"]["median_relative_error"])
-            print(f"{label:10} {combine:9} {_fmt(pe):26} {_fmt(pc):26} {_fmt(mr):26}")
+                mf.append(compare_speed(final, rt, rs)["smoothed"]["median_relative_error"])
+            print(f"{label:10} {combine:9} {_fmt(pe):24} {_fmt(pc):24} {_fmt(mr, False):24} "
+                  f"{_fmt(mf, False):24}")
 
     try:
         from dashvo.telemetry.gps import track_from_telemetry
@@ -145,24 +150,26 @@ def evaluate(data: Path, seeds: int) -> None:
         frames = list(src)
         cam = CameraModel.from_fov(src.out_width, src.out_height)
         print(f"\nGoPro max-heromode: {len(frames)} frames, GPS5 {len(track)} points; unit-free "
-              "speed vs GPS 2D speed, Pearson r (causal / centred), implied height (m)")
-        for combine in COMBINES:
-            rc, rf, k = [], [], []
-            for _, causal, final in _runs(frames, cam, seeds, combine=combine):
-                c = compare_speed(causal, track.t, track.speed2d)
-                rc.append(c["smoothed"]["correlation"])
-                rf.append(compare_speed(final, track.t, track.speed2d)["smoothed"]["correlation"])
-                k.append(c["smoothed"]["fitted_scale"])
-            print(f"  {combine:9} r causal {np.median(rc):.3f} [{min(rc):.3f}, {max(rc):.3f}]  "
-                  f"centred {np.median(rf):.3f} [{min(rf):.3f}, {max(rf):.3f}]  "
-                  f"height {np.median(k):.2f}")
+              "speed vs GPS 2D speed, Pearson r (causal / final), implied height (m)")
+        for label, hkw in (("auto", {}), ("principal", {"horizon": "principal"})):
+            for combine in COMBINES:
+                rc, rf, k = [], [], []
+                for _, causal, final in _runs(frames, cam, seeds, combine=combine, **hkw):
+                    c = compare_speed(causal, track.t, track.speed2d)
+                    rc.append(c["smoothed"]["correlation"])
+                    rf.append(compare_speed(final, track.t, track.speed2d)["smoothed"][
+                        "correlation"])
+                    k.append(c["smoothed"]["fitted_scale"])
+                print(f"  {label:10} {combine:9} r causal {np.median(rc):.3f} [{min(rc):.3f}, "
+                      f"{max(rc):.3f}]  final {np.median(rf):.3f} [{min(rf):.3f}, "
+                      f"{max(rf):.3f}]  height {np.median(k):.2f}")
 
     src = open_source(data / "dashcam" / "solidWhiteRight.mp4")
     frames = list(src)
     cam = CameraModel.from_fov(src.out_width, src.out_height)
     print("\ndashcam solidWhiteRight (70 deg field of view guessed), height 1.35 m: median "
           "centred speed (m/s) [min, max over seeds], horizon row")
-    for label, hkw in (("principal", {}), ("foe", {"horizon": "foe"})):
+    for label, hkw in (("auto", {}), ("principal", {"horizon": "principal"})):
         for combine in ("median", "quantile", "max"):
             med, rows = [], []
             for meter, _, final in _runs(frames, cam, seeds, combine=combine,
