@@ -98,11 +98,13 @@ def focus_of_expansion(p0: np.ndarray, p1: np.ndarray, iterations: int = 4,
     use = np.ones(len(p), dtype=bool)
     foe = None
     for _ in range(iterations):
-        A = n[use] * w[use, None]
-        b = c[use] * w[use]
-        if np.linalg.cond(A.T @ A) > 1e8:
-            return None
-        foe = np.linalg.lstsq(A, b, rcond=None)[0]
+        nw = n[use] * w[use, None] ** 2
+        M = n[use].T @ nw  # 2x2 normal equations of the weighted line distances
+        rhs = nw.T @ c[use]
+        det = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
+        if det <= 1e-8 * max(np.trace(M), 1e-12) ** 2:
+            return None  # all lines (nearly) parallel
+        foe = np.linalg.solve(M, rhs)
         r = np.abs(n @ foe - c)
         use = r <= np.quantile(r, 0.67)
         if use.sum() < 8:
