@@ -4,7 +4,8 @@ Per frame: track the live road points (KCF, search window moved to the predicted
 those that fail, leave the road region or grow too old, turn each survivor's row change over
 up to `baseline` frames into a forward speed with the flat-ground model, combine them (median by
 default, the paper's maximum as an option), smooth with a causal moving average, then sample
-new random road points. Memory: the live points plus a few floats per frame.
+new random road points. Memory: the live points plus, per frame, its time and the rows its
+speed came from (for `finish`).
 """
 
 from __future__ import annotations
@@ -108,13 +109,9 @@ class Speedometer:
         self._last_speed = float("nan")  # last smoothed speed (height units / s)
         self._last_time: float | None = None
         self._frame = -1
-        # a few floats per frame, for finish()
+        # for finish(), per frame: its time, frame interval, and the rows behind its speed,
+        # (n, 4) float32 of v0, v1, dt, v_previous for n road points (no image is kept)
         self._times: list[float] = []
-        self._raw: list[float] = []
-        self._smoothed: list[float] = []
-        self._n: list[int] = []
-        self._flags: list[str] = []
-        # per frame, the rows behind its speeds: (n, 4) float32 of v0, v1, dt, v_previous
         self._meas: list[np.ndarray] = []
         self._dt: list[float] = []
         self._frame_meas: list[tuple[float, float, float, float]] = []
@@ -161,10 +158,6 @@ class Speedometer:
         sample = SpeedSample(frame.time, raw_out * self._scale, sm_out * self._scale,
                              int(np.isfinite(speeds).sum()), "ok" if ok else "carried")
         self._times.append(sample.time)
-        self._raw.append(raw if ok else float("nan"))
-        self._smoothed.append(sample.smoothed)
-        self._n.append(sample.n_points)
-        self._flags.append(sample.flag)
         self._meas.append(np.array(self._frame_meas, dtype=np.float32).reshape(-1, 4))
         self._dt.append(float("nan") if dt_frame is None else dt_frame)
         return sample
