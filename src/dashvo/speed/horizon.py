@@ -120,7 +120,7 @@ class FoeHorizon:
     with the camera swaying, never settles and keeps its prior)."""
 
     def __init__(self, lo: float, hi: float, tolerance: float, capacity: int = 400,
-                 min_lines: int = 40, history: int = 5):
+                 min_lines: int = 24, history: int = 4):
         self.lo, self.hi = lo, hi
         self.tolerance = tolerance
         self.min_lines = min_lines
