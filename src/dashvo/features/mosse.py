@@ -74,7 +74,8 @@ class MosseBank:
 
     def _spectra(self, image: np.ndarray, centres: np.ndarray) -> np.ndarray:
         patches = preprocess(extract_patches(image, centres, self.size), self.window)
-        return sfft.rfft2(patches.astype(np.float32), workers=-1)
+        # one worker: the second core is busy with the motion thread and the decoder
+        return sfft.rfft2(patches.astype(np.float32), workers=1)
 
     def init(self, slots: np.ndarray, image: np.ndarray, centres: np.ndarray) -> None:
         """Learn fresh filters for `slots` from the patches at `centres` (N, 2)."""
@@ -104,7 +105,7 @@ class MosseBank:
         total = np.zeros((n, 2), np.float32)
         for i in range(max(1, iterations)):
             F = self._spectra(image, centres + total)
-            resp = sfft.irfft2(F * H, s=(s, s), workers=-1).astype(np.float32, copy=False)
+            resp = sfft.irfft2(F * H, s=(s, s), workers=1).astype(np.float32, copy=False)
             step, psr = self._peak(resp)
             total += step
             if i > 0:
