@@ -82,3 +82,29 @@ def test_image_folder_with_absolute_times_matches_tum_ground_truth(data_dir, tmp
     assert np.allclose(est[:, 0], times, atol=1e-6)
     ev = _summary(out)["evaluation"]
     assert ev["pairs"] == len(images) and ev["ate_m"]["rmse"] < 0.6
+
+
+def test_kitti_metric_speedometry_gives_path_length_and_speed(data_dir, tmp_path):
+    """Issue criterion: with the camera 1.65 m up, the path is within 10 % of ground truth's
+    ~60 m and the per-frame smoothed speed within 15 % median relative error."""
+    out = tmp_path / "kitti"
+    assert main(["run", str(data_dir / "kitti/snippet_a"), "--out", str(out), "-q",
+                 "--camera-height", "1.65"]) == 0
+    s = _summary(out)
+    cmp = s["speed"]["vs_ground_truth"]
+    assert s["unit"] == "m" and s["speed"]["unit"] == "m/s"
+    assert abs(s["path_length"] / cmp["reference_path_length"] - 1) < 0.10
+    assert abs(cmp["path_length_error"]) < 0.10
+    assert cmp["smoothed"]["median_relative_error"] < 0.15
+    assert s["evaluation"]["align"] == "se3"  # metric: no scale fitted
+    rows = (out / "speed.csv").read_text().splitlines()
+    assert len(rows) == 52 and (out / "speed.png").exists()
+
+
+def test_gopro_visual_speed_correlates_with_gps_speed(data_dir, tmp_path):
+    out = tmp_path / "gopro"
+    assert main(["run", str(data_dir / "gopro/max-heromode.mp4"), "--out", str(out), "-q",
+                 "--speedometry", "on", "--gps", "auto"]) == 0
+    s = _summary(out)
+    assert s["unit"] == "unit-free" and s["speed"]["unit_free"]
+    assert s["gps"]["speed_corr"] > 0.5 and s["gps"]["n_speed"] > 250

@@ -122,6 +122,7 @@ class Config:
             raise ConfigError(f"motion.selection: heuristic or cheirality, not {m.selection!r}")
         if self.input.process_width < 64:
             raise ConfigError("input.process_width must be at least 64 px")
+        self.speed.validate()
         return self
 
     def motion_interval(self, fps: float | None) -> int:

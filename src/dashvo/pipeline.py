@@ -20,7 +20,7 @@ from dashvo.config import Config
 from dashvo.features.track import FeatureTracker, TrackStats
 from dashvo.input.frames import Frame
 from dashvo.motion.essential import MotionEstimate, estimate_motion
-from dashvo.trajectory.integrate import PoseIntegrator, PoseRecord
+from dashvo.trajectory.integrate import PoseIntegrator, PoseRecord, rescale_by_speed
 
 
 def _timed_estimate(*args) -> tuple[MotionEstimate, float]:
@@ -89,6 +89,10 @@ class VisualOdometry:
         self._frames_in_window = 0
         self.max_live = 0
         self.last_motion: MotionEstimate | None = None
+        self.speed_samples: list | None = None  # the speed source's final samples, if any
+        self.pitch_from_motion_deg: float | None = None
+        self._directions: list[np.ndarray] = []
+        self._pitch_done = False
         self._pending_motion: tuple | None = None
         # OpenCV releases the GIL: the essential matrix of one window is computed on a second
         # core while the next window's frames are tracked.
@@ -152,6 +156,8 @@ class VisualOdometry:
         if m.moved:
             self.integrator.add_motion(m.R, m.direction, distance, rec.frame)
             self._end_gap(rec)
+            if m.status == "ok":
+                self._pitch_from_motion(m.direction)
         else:
             self.integrator.hold(rec.frame)
             if m.status in ("few", "failed", "rejected"):
@@ -163,6 +169,23 @@ class VisualOdometry:
                 self._end_gap(rec)
         self.last_motion = m
         return m
+
+    def _pitch_from_motion(self, direction: np.ndarray) -> None:
+        """Tell the speed source the camera's pitch once the first estimates agree on the
+        direction of travel: a camera tilted down by theta sees the road ahead run at
+        atan2(-t_y, t_z) = theta above its optical axis."""
+        cfg = self.cfg.speed
+        if self._pitch_done or not hasattr(self.speed, "set_pitch") or not cfg.pitch_from_motion:
+            return
+        self._directions.append(direction)
+        if len(self._directions) < cfg.pitch_estimates:
+            return
+        d = np.median(np.array(self._directions), axis=0)
+        pitch = float(np.degrees(np.arctan2(-d[1], d[2])))
+        self._pitch_done = True
+        if abs(pitch) < 30.0:
+            self.speed.set_pitch(pitch, f"the first {cfg.pitch_estimates} motion estimates")
+            self.pitch_from_motion_deg = pitch
 
     def _end_gap(self, rec: PoseRecord) -> None:
         if self._lost_since is not None:
@@ -185,4 +208,9 @@ class VisualOdometry:
             self.gaps.append(Gap(self._lost_since.frame, last.frame, self._lost_since.time,
                                  last.time))
             self._lost_since = None
-        return self.integrator.finish()
+        records = self.integrator.finish()
+        if self.speed is not None and hasattr(self.speed, "finish"):
+            self.speed_samples = self.speed.finish()
+            if len(self.speed_samples) == len(records):
+                rescale_by_speed(records, np.array([s.smoothed for s in self.speed_samples]))
+        return records

@@ -38,6 +38,8 @@ class RunResult:
     interval: int = 1
     warnings: list[str] = field(default_factory=list)
     speedometer: SpeedSource | None = None
+    speed_samples: list | None = None  # final samples of the speed source (speed.csv)
+    pitch_from_motion_deg: float | None = None
     unit: str = "unit-free"  # "m" when metric speedometry ran
 
     @property
@@ -116,7 +118,8 @@ def run_pipeline(input_path: str | Path, config: Config, camera_file: str | Path
     if speed is not None and not getattr(speed, "unit_free", True):
         unit = "m"
     return RunResult(source, cam, config, records, vo.gaps, dict(vo.motion_counts), stage, wall,
-                     vo.max_live, vo.interval, warnings, speed, unit)
+                     vo.max_live, vo.interval, warnings, speed, vo.speed_samples,
+                     vo.pitch_from_motion_deg, unit)
 
 
 def summary_dict(result: RunResult) -> dict:

@@ -101,28 +101,22 @@ def _speed_factory(args: argparse.Namespace, cfg):
     return factory
 
 
-def _speed_samples(result) -> list | None:
-    meter = result.speedometer
-    if meter is None:
-        return None
-    return meter.finish() if hasattr(meter, "finish") else None
-
-
 def _speed_outputs(result, out: Path, extra: dict) -> dict:
     """speed.csv, speed.png and the summary's speed section (reference curves added later)."""
-    samples = _speed_samples(result)
-    result.speed_samples = samples
+    samples = result.speed_samples
     if not samples:
         return {}
     from dashvo.speed import speed_summary, write_speed_csv
 
     meter = result.speedometer
     extra["speed"] = speed_summary(samples, meter.unit_free, meter.describe())
+    if result.pitch_from_motion_deg is not None:
+        extra["speed"]["pitch_from_motion_deg"] = round(result.pitch_from_motion_deg, 3)
     return {"speed_csv": write_speed_csv(out / "speed.csv", samples)}
 
 
 def _plot_speed(result, out: Path, reference=None, label: str = "reference") -> Path | None:
-    samples = getattr(result, "speed_samples", None)
+    samples = result.speed_samples
     if not samples:
         return None
     from dashvo.speed import plot_speed
@@ -150,7 +144,7 @@ def _ground_truth(args: argparse.Namespace, result, out: Path, extra: dict) -> N
     report["reference"] = str(ref)
     report["reference_source"] = "--ground-truth" if args.ground_truth else "sequence poses.txt"
     extra["evaluation"] = report
-    samples = getattr(result, "speed_samples", None)
+    samples = result.speed_samples
     if samples:
         from dashvo.speed import compare_speed, reference_speed_from_poses
         from dashvo.trajectory.readers import read_trajectory
@@ -174,7 +168,7 @@ def _gps_check(args: argparse.Namespace, result, out: Path, extra: dict) -> None
     from dashvo.telemetry.check import run_gps_check
 
     source = args.input if args.gps == "auto" else args.gps
-    samples = getattr(result, "speed_samples", None)
+    samples = result.speed_samples
     speed = np.array([s.smoothed for s in samples]) if samples else None
     try:
         check = run_gps_check(source, result.times, result.positions,

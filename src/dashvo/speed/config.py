@@ -39,6 +39,10 @@ class SpeedConfig:
     # pitch when one is given; searched within horizon_search of the image height around it);
     # "foe": the row of the focus of expansion of the road points' motion (same prior, bounds).
     horizon: str = "auto"
+    # With horizon "auto" and no pitch given: take the pitch from the direction of travel of
+    # the first `pitch_estimates` essential-matrix estimates (dashvo run does this).
+    pitch_from_motion: bool = True
+    pitch_estimates: int = 5
     camera_pitch_deg: float = 0.0
     horizon_row: float = 0.5  # fraction of the image height, for horizon = "row"
     horizon_search: float = 0.12  # for "estimate"/"foe": +- this fraction of the image height

@@ -20,6 +20,7 @@ class PoseRecord:
     inlier_ratio: float | None = None
     speed: float = 1.0
     state: str = "ok"
+    window: int = -1  # index of the essential-matrix window the frame's motion belongs to
 
 
 @dataclass
@@ -33,6 +34,7 @@ class PoseIntegrator:
     pose: np.ndarray = field(default_factory=lambda: np.eye(4))
     records: list[PoseRecord] = field(default_factory=list)
     _pending: list[PoseRecord] = field(default_factory=list)
+    windows: int = 0
 
     def add_frame(self, rec: PoseRecord) -> None:
         rec.pose = self.pose.copy()
@@ -62,7 +64,9 @@ class PoseIntegrator:
             return
         t0 = self.records[-1].time if self.records else window[0].time
         span = window[-1].time - t0
+        self.windows += 1
         for rec in window:
+            rec.window = self.windows - 1
             a = 1.0 if span <= 0 else (rec.time - t0) / span
             rec.pose = interpolate_pose(start, end, a) if a < 1.0 else end.copy()
         self.records.extend(window)
@@ -75,3 +79,32 @@ class PoseIntegrator:
         self.records.extend(self._pending)
         self._pending = []
         return self.records
+
+
+def rescale_by_speed(records: list[PoseRecord], speeds: np.ndarray) -> None:
+    """Give each window the length its frames' new `speeds` (N,) say, in place.
+
+    The pipeline integrates with the speed known at the time (causal); a speed source that
+    knows better once the video has ended (centred smoothing, a settled horizon) rescales every
+    window's translation by new distance / old distance. Rotations do not change.
+    """
+    if len(records) != len(speeds):
+        raise ValueError(f"{len(speeds)} speeds for {len(records)} frames")
+    times = np.array([r.time for r in records])
+    dt = np.diff(times, prepend=times[0])
+    old = np.array([r.speed for r in records]) * dt
+    new = np.asarray(speeds, dtype=np.float64) * dt
+    win = np.array([r.window for r in records])
+    n = int(win.max()) + 1 if len(win) else 0
+    ok = win >= 0
+    d_old = np.bincount(win[ok], old[ok], minlength=n)
+    d_new = np.bincount(win[ok], new[ok], minlength=n)
+    ratio = np.where(d_old > 1e-12, d_new / np.where(d_old > 1e-12, d_old, 1.0), 1.0)
+    prev_old = records[0].pose[:3, 3].copy()
+    prev_new = prev_old.copy()
+    for rec, s in zip(records, speeds):
+        cur_old = rec.pose[:3, 3].copy()
+        r = ratio[rec.window] if rec.window >= 0 else 1.0
+        rec.pose[:3, 3] = prev_new + r * (cur_old - prev_old)
+        prev_old, prev_new = cur_old, rec.pose[:3, 3].copy()
+        rec.speed = float(s)
