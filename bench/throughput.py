@@ -63,11 +63,14 @@ def pipeline(path: Path, repeat: int, speed: bool = False, height: float = 1.5) 
     for frame in looped_frames(path, cfg.input.process_width, repeat):
         vo.process(frame)
         n += 1
+    tf = time.perf_counter()
     vo.finish()
     wall = time.perf_counter() - t
+    finish = time.perf_counter() - tf
     st = vo.times
     return {"frames": n, "seconds": wall, "track": st.track, "detect": st.detect,
             "motion": st.motion, "motion_wait": st.motion_wait, "speed": st.speed,
+            "finish": finish,
             "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
 
 
@@ -106,11 +109,19 @@ def main() -> None:
     from dashvo.config import load_config
 
     width = load_config().input.process_width
-    decode, full = [], []
-    for _ in range(args.rounds):  # interleaved, so both see the same machine load
+    try:
+        import dashvo.speed as speed_mod
+
+        has_speed = hasattr(speed_mod, "make_speedometer")
+    except ImportError:
+        has_speed = False
+    decode, full, with_speed = [], [], []
+    for _ in range(args.rounds):  # interleaved, so all see the same machine load
         n, s = decode_only(path, width)
         decode.append(n / s)
         full.append(run_child(path, 1))
+        if has_speed:
+            with_speed.append(run_child(path, 1, speed=True))
     best = max(full, key=lambda r: r["frames"] / r["seconds"])
     dec_fps = max(decode)
     fps = best["frames"] / best["seconds"]
@@ -126,20 +137,17 @@ def main() -> None:
           + f", decode+other {rest:.2f}")
     print("                  (motion runs on a worker thread; motion_wait is what the main "
           "thread spent waiting for it)")
-    try:
-        import dashvo.speed as speed_mod
-
-        has_speed = hasattr(speed_mod, "make_speedometer")
-    except ImportError:
-        has_speed = False
     if has_speed:
-        with_speed = [run_child(path, 1, speed=True) for _ in range(args.rounds)]
         bs = max(with_speed, key=lambda r: r["frames"] / r["seconds"])
         ms_base = 1000 * best["seconds"] / best["frames"]
         ms_speed = 1000 * bs["seconds"] / bs["frames"]
         print(f"with speedometry: {bs['frames'] / bs['seconds']:8.1f} frames/s, "
-              f"speed stage {1000 * bs['speed'] / bs['frames']:.2f} ms/frame, "
-              f"+{100 * (ms_speed / ms_base - 1):.1f}% time per frame")
+              f"speed stage {1000 * bs['speed'] / bs['frames']:.2f} ms/frame "
+              f"(+{100 * bs['speed'] / best['seconds']:.1f}% of the pipeline's time), "
+              f"+{100 * (ms_speed / ms_base - 1):.1f}% time per frame in all")
+        print("                  ms per frame: " + ", ".join(
+            f"{k} {1000 * bs[k] / bs['frames']:.2f}" for k in ("track", "detect", "motion_wait",
+                                                                 "finish")))
     looped = run_child(path, args.repeat)
     print(f"peak memory     : {best['peak_rss_mb']:8.1f} MB for {best['frames']} frames, "
           f"{looped['peak_rss_mb']:.1f} MB for {looped['frames']} frames ({args.repeat}x looped)")

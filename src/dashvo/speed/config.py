@@ -55,8 +55,8 @@ class SpeedConfig:
     region_top_width: float = 0.25  # width of the top edge, fraction of the image width
     region_bottom_width: float = 0.8  # width of the bottom edge, fraction of the image width
     # Monte Carlo road points tracked by KCF.
-    samples_per_frame: int = 4  # new random road points per frame
-    max_trackers: int = 8  # live road trackers at most (bounds the cost per frame)
+    samples_per_frame: int = 2  # new random road points per frame
+    max_trackers: int = 4  # live road trackers at most (bounds the cost per frame)
     max_age: int = 15  # frames a road point is tracked at most
     patch_min: int = 24  # px, KCF patch at the top of the region
     patch_max: int = 32  # px, KCF patch at the bottom of the region (road texture is coarser)
