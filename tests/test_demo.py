@@ -4,19 +4,12 @@ from __future__ import annotations
 
 import json
 
-import pytest
+import numpy as np
 
-from dashvo.cli.main import build_parser, main
-
-
-def _has_run() -> bool:
-    sub = next(a for a in build_parser()._actions if a.dest == "command")
-    return "run" in sub.choices
+from dashvo.cli.main import main
 
 
 def test_demo_end_to_end(tmp_path, capsys):
-    if not _has_run():
-        pytest.skip("dashvo run is not built yet")
     out = tmp_path / "demo"
     rc = main(["demo", "--out", str(out), "--duration", "8", "--fps", "10"])
     text = capsys.readouterr().out
@@ -27,8 +20,12 @@ def test_demo_end_to_end(tmp_path, capsys):
     assert (out / "evaluation" / "trajectories.png").is_file()
     assert (out / "sequence" / "poses.txt").is_file()
     assert (out / "run" / "trajectory.csv").is_file()
-    # a sane estimate: the sim3-aligned error is a small part of a ~70 m drive
-    assert d["ate_m"]["rmse"] < 5.0
+    # Measured on this 8 s drive at 10 fps, seeds 0-3: sim3 ATE 0.45-2.7 % of the path (seed 0,
+    # the one run here: 1.55 m over 57.7 m), most of it from the speedometry's first second.
+    # The bound allows about twice the worst seed.
+    gt = np.loadtxt(out / "sequence" / "poses.txt").reshape(-1, 3, 4)[:, :, 3]
+    length = np.linalg.norm(np.diff(gt, axis=0), axis=1).sum()
+    assert d["ate_m"]["rmse"] < 0.05 * length
 
 
 def test_demo_refuses_used_folder(tmp_path, capsys):

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from dashvo.trajectory.align import umeyama
-from dashvo.trajectory.integrate import PoseIntegrator, PoseRecord, rescale_by_speed
+from dashvo.trajectory.integrate import PoseIntegrator, PoseRecord
 from dashvo.trajectory.poses import (
     interpolate_pose,
     make_pose,
@@ -50,7 +50,7 @@ def test_interpolation_and_integration():
     assert [r.pose[2, 3] for r in recs] == pytest.approx([0, 1, 2, 3])
 
 
-def test_rescale_by_speed_changes_lengths_not_directions():
+def test_reintegration_changes_lengths_not_directions():
     integ = PoseIntegrator()
     for i in range(7):
         integ.add_frame(PoseRecord(i, i * 0.5, np.eye(4), speed=2.0))
@@ -58,10 +58,11 @@ def test_rescale_by_speed_changes_lengths_not_directions():
             integ.hold()
         if i == 3:  # window 1: frames 1..3, 3 x 0.5 s x 2 m/s = 3 m
             integ.add_motion(np.eye(3), np.array([0, 0, 1.0]), 3.0)
-    integ.add_motion(np.eye(3), np.array([1.0, 0, 0]), 3.0)  # window 2: frames 4..6
+    integ.add_motion(np.eye(3), np.array([1.0, 0, 0]), 0.0)  # window 2 moved at zero speed
     recs = integ.finish()
-    assert recs[3].pose[2, 3] == pytest.approx(3.0) and recs[6].pose[0, 3] == pytest.approx(3.0)
-    rescale_by_speed(recs, np.array([2.0, 4, 4, 4, 1, 1, 1]))
+    assert recs[3].pose[2, 3] == pytest.approx(3.0) and recs[6].pose[0, 3] == pytest.approx(0.0)
+    recs = integ.reintegrate(np.array([2.0, 4, 4, 4, 1, 1, 1]))
+    assert len(recs) == 7
     assert recs[3].pose[:3, 3] == pytest.approx([0, 0, 6.0])  # twice as fast: twice as far
-    assert recs[6].pose[:3, 3] == pytest.approx([1.5, 0, 6.0])  # half as fast, same heading
-    assert recs[5].speed == 1.0
+    assert recs[6].pose[:3, 3] == pytest.approx([1.5, 0, 6.0])  # now it has a length
+    assert recs[5].speed == 1.0 and recs[5].pose[0, 3] == pytest.approx(1.0)

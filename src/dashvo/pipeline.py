@@ -20,7 +20,7 @@ from dashvo.config import Config
 from dashvo.features.track import FeatureTracker, TrackStats
 from dashvo.input.frames import Frame
 from dashvo.motion.essential import MotionEstimate, estimate_motion
-from dashvo.trajectory.integrate import PoseIntegrator, PoseRecord, rescale_by_speed
+from dashvo.trajectory.integrate import PoseIntegrator, PoseRecord
 
 
 def _timed_estimate(*args) -> tuple[MotionEstimate, float]:
@@ -212,5 +212,6 @@ class VisualOdometry:
         if self.speed is not None and hasattr(self.speed, "finish"):
             self.speed_samples = self.speed.finish()
             if len(self.speed_samples) == len(records):
-                rescale_by_speed(records, np.array([s.smoothed for s in self.speed_samples]))
+                records = self.integrator.reintegrate(
+                    np.array([s.smoothed for s in self.speed_samples]))
         return records

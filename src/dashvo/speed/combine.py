@@ -47,9 +47,9 @@ def centred_moving_average(times: np.ndarray, values: np.ndarray, valid: np.ndar
     return np.where(n > 0, out, np.nan)
 
 
-def fill_carried(values: np.ndarray) -> np.ndarray:
-    """NaNs replaced by the last finite value before them; leading NaNs by the first finite
-    value (0 when there is none). (N,) -> (N,)."""
+def fill_carried(values: np.ndarray, lead: float | None = None) -> np.ndarray:
+    """NaNs replaced by the last finite value before them; leading NaNs by `lead`, else the
+    first finite value (0 when there is none). (N,) -> (N,)."""
     v = np.asarray(values, dtype=np.float64).copy()
     finite = np.isfinite(v)
     if not finite.any():
@@ -58,7 +58,7 @@ def fill_carried(values: np.ndarray) -> np.ndarray:
     np.maximum.accumulate(idx, out=idx)
     out = v[idx]
     first = int(np.argmax(finite))
-    out[:first] = v[first]
+    out[:first] = v[first] if lead is None or not np.isfinite(lead) else lead
     return out
 
 

@@ -176,7 +176,11 @@ class Speedometer:
         n = [int(np.isfinite(self._point_speeds(m)).sum()) for m in self._meas]
         valid = np.isfinite(raw)
         centred = centred_moving_average(t, raw, valid, self.cfg.smooth_seconds)
-        centred = fill_carried(centred) * self._scale
+        # Frames before the first measurement take the median of the first few: a single
+        # early outlier would otherwise set the speed of the whole start.
+        first = raw[valid][:5]
+        lead = float(np.median(first)) if len(first) else None
+        centred = fill_carried(centred, lead) * self._scale
         raw_filled = fill_carried(np.where(valid, raw, np.nan)) * self._scale
         return [
             SpeedSample(float(t[i]), float(raw_filled[i]), float(centred[i]), n[i],

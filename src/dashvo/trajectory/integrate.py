@@ -35,6 +35,7 @@ class PoseIntegrator:
     records: list[PoseRecord] = field(default_factory=list)
     _pending: list[PoseRecord] = field(default_factory=list)
     windows: int = 0
+    motions: list = field(default_factory=list)  # per window: (R_rel, direction) or None (held)
 
     def add_frame(self, rec: PoseRecord) -> None:
         rec.pose = self.pose.copy()
@@ -47,13 +48,15 @@ class PoseIntegrator:
         start = self.pose
         R = start[:3, :3]
         end = make_pose(R @ R_rel, start[:3, 3] + R @ (np.asarray(direction) * distance))
-        self._close(start, end, end_frame)
+        if self._close(start, end, end_frame):
+            self.motions.append((R_rel, np.asarray(direction, dtype=np.float64)))
 
     def hold(self, end_frame: int | None = None) -> None:
         """Close the window ending at `end_frame` without motion (lost or still)."""
-        self._close(self.pose, self.pose, end_frame)
+        if self._close(self.pose, self.pose, end_frame):
+            self.motions.append(None)
 
-    def _close(self, start: np.ndarray, end: np.ndarray, end_frame: int | None) -> None:
+    def _close(self, start: np.ndarray, end: np.ndarray, end_frame: int | None) -> bool:
         if end_frame is None:
             window, self._pending = self._pending, []
         else:
@@ -61,7 +64,7 @@ class PoseIntegrator:
                      len(self._pending))
             window, self._pending = self._pending[:k], self._pending[k:]
         if not window:
-            return
+            return False
         t0 = self.records[-1].time if self.records else window[0].time
         span = window[-1].time - t0
         self.windows += 1
@@ -71,6 +74,7 @@ class PoseIntegrator:
             rec.pose = interpolate_pose(start, end, a) if a < 1.0 else end.copy()
         self.records.extend(window)
         self.pose = end
+        return True
 
     def finish(self) -> list[PoseRecord]:
         """All records; frames after the last keyframe hold the last pose."""
@@ -81,30 +85,35 @@ class PoseIntegrator:
         return self.records
 
 
-def rescale_by_speed(records: list[PoseRecord], speeds: np.ndarray) -> None:
-    """Give each window the length its frames' new `speeds` (N,) say, in place.
+    def reintegrate(self, speeds: np.ndarray) -> list[PoseRecord]:
+        """Chain the same windows again with new per-frame `speeds` (N,), after `finish`.
 
-    The pipeline integrates with the speed known at the time (causal); a speed source that
-    knows better once the video has ended (centred smoothing, a settled horizon) rescales every
-    window's translation by new distance / old distance. Rotations do not change.
-    """
-    if len(records) != len(speeds):
-        raise ValueError(f"{len(speeds)} speeds for {len(records)} frames")
-    times = np.array([r.time for r in records])
-    dt = np.diff(times, prepend=times[0])
-    old = np.array([r.speed for r in records]) * dt
-    new = np.asarray(speeds, dtype=np.float64) * dt
-    win = np.array([r.window for r in records])
-    n = int(win.max()) + 1 if len(win) else 0
-    ok = win >= 0
-    d_old = np.bincount(win[ok], old[ok], minlength=n)
-    d_new = np.bincount(win[ok], new[ok], minlength=n)
-    ratio = np.where(d_old > 1e-12, d_new / np.where(d_old > 1e-12, d_old, 1.0), 1.0)
-    prev_old = records[0].pose[:3, 3].copy()
-    prev_new = prev_old.copy()
-    for rec, s in zip(records, speeds):
-        cur_old = rec.pose[:3, 3].copy()
-        r = ratio[rec.window] if rec.window >= 0 else 1.0
-        rec.pose[:3, 3] = prev_new + r * (cur_old - prev_old)
-        prev_old, prev_new = cur_old, rec.pose[:3, 3].copy()
-        rec.speed = float(s)
+        The pipeline integrates with the speed known at the time (causal); a speed source that
+        knows better once the video has ended (centred smoothing, a settled horizon) gives
+        every window the length its frames' final speeds say. Rotations do not change, and a
+        window that moved at zero causal speed gets its length too.
+        """
+        records = self.records
+        if len(records) != len(speeds):
+            raise ValueError(f"{len(speeds)} speeds for {len(records)} frames")
+        replay = PoseIntegrator()
+        i, last_time = 0, records[0].time if records else 0.0
+        for w, motion in enumerate(self.motions):
+            distance = 0.0
+            while i < len(records) and records[i].window == w:
+                rec = records[i]
+                rec.speed = float(speeds[i])
+                distance += rec.speed * (rec.time - last_time)
+                last_time = rec.time
+                replay.add_frame(rec)
+                i += 1
+            if motion is None:
+                replay.hold()
+            else:
+                replay.add_motion(motion[0], motion[1], distance)
+        for rec, s in zip(records[i:], speeds[i:]):
+            rec.speed = float(s)
+            replay.add_frame(rec)
+        self.records = replay.finish()
+        self.pose, self.motions, self.windows = replay.pose, replay.motions, replay.windows
+        return self.records
