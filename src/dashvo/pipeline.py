@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
@@ -66,7 +66,6 @@ class StageTimes:
     speed: float = 0.0
     motion_wait: float = 0.0  # time the tracking thread waited for the motion worker
     frames: int = 0
-    extra: dict = field(default_factory=dict)
 
 
 class VisualOdometry:
@@ -88,7 +87,6 @@ class VisualOdometry:
         self._last_time: float | None = None
         self._frames_in_window = 0
         self.max_live = 0
-        self.last_motion: MotionEstimate | None = None
         self.speed_samples: list | None = None  # the speed source's final samples, if any
         self.pitch_from_motion_deg: float | None = None
         self._directions: list[np.ndarray] = []
@@ -111,13 +109,15 @@ class VisualOdometry:
         if self.speed is not None:
             ts = time.perf_counter()
             speed = float(self.speed.update(frame).smoothed)
+            speed = speed if np.isfinite(speed) else 0.0
             self.times.speed += time.perf_counter() - ts
-        dt = 0.0 if self._last_time is None else frame.time - self._last_time
+        first = self._last_time is None
+        dt = 0.0 if first else frame.time - self._last_time
         self._last_time = frame.time
         self._window_distance += speed * dt
         rec = PoseRecord(frame.index, frame.time, np.eye(4), tracked=stats.live, speed=speed)
         self.integrator.add_frame(rec)
-        if frame.index > 0 or self._frames_in_window:
+        if not first:  # a window counts the frames after its start
             self._frames_in_window += 1
         if self._frames_in_window >= self.interval:
             self._keyframe(rec)
@@ -167,7 +167,6 @@ class VisualOdometry:
             else:
                 rec.state = m.status
                 self._end_gap(rec)
-        self.last_motion = m
         return m
 
     def _pitch_from_motion(self, direction: np.ndarray) -> None:

@@ -187,7 +187,3 @@ class FeatureTracker:
         slots = np.flatnonzero(ok)
         h = self.tcfg.history
         return self.ids[slots], self.hist[slots, (f - n) % h], self.hist[slots, f % h]
-
-    @property
-    def live_positions(self) -> np.ndarray:
-        return self.pos[self.alive]
