@@ -108,3 +108,14 @@ def test_gopro_visual_speed_correlates_with_gps_speed(data_dir, tmp_path):
     s = _summary(out)
     assert s["unit"] == "unit-free" and s["speed"]["unit_free"]
     assert s["gps"]["speed_corr"] > 0.5 and s["gps"]["n_speed"] > 250
+
+
+def test_unusable_ground_truth_is_a_warning_not_a_lost_run(data_dir, tmp_path, capsys):
+    bad = tmp_path / "gt.tum"
+    bad.write_text("1.0 0 0 0 0 0 0 1\n2.0 0 0 1 0 0 0 1\n")  # two poses, far from the run's times
+    out = tmp_path / "o"
+    assert main(["run", str(data_dir / "kitti/snippet_a"), "--out", str(out), "-q",
+                 "--ground-truth", str(bad)]) == 0
+    assert "evaluation against" in capsys.readouterr().err
+    assert "skipped" in _summary(out)["evaluation"]
+    assert (out / "trajectory.tum").exists()

@@ -138,9 +138,17 @@ def _ground_truth(args: argparse.Namespace, result, out: Path, extra: dict) -> N
     poses = np.array([r.pose for r in result.records])
     times = result.times
     ids = np.array([r.frame for r in result.records])
+    from dashvo.errors import DashvoError
+
     align = "sim3" if result.unit == "unit-free" else "se3"
-    report = evaluate_against_reference(times, poses, ref, out / "evaluation", align=align,
-                                        est_frame_ids=ids)
+    try:
+        report = evaluate_against_reference(times, poses, ref, out / "evaluation", align=align,
+                                            est_frame_ids=ids)
+    except DashvoError as exc:  # the trajectory is still worth writing
+        result.warnings.append(f"evaluation against {ref} skipped: {exc}")
+        extra["evaluation"] = {"skipped": str(exc), "reference": str(ref)}
+        _plot_speed(result, out)
+        return
     report["reference"] = str(ref)
     report["reference_source"] = "--ground-truth" if args.ground_truth else "sequence poses.txt"
     extra["evaluation"] = report
