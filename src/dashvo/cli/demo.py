@@ -68,9 +68,11 @@ def run(args: argparse.Namespace) -> int:
     print()
     scale_note = ("metric scale from the camera height" if not args.relative_scale
                   else "relative scale")
+    t_err = metric["kitti"]["t_err_pct"]
+    short = t_err is None or t_err != t_err  # NaN: no 100 m segment
+    kitti = "n/a (drive shorter than 100 m)" if short else f"{t_err:.2f} %"
     print(f"without scale correction (se3, {scale_note}): ATE rmse "
-          f"{metric['ate_m']['rmse']:.3f} m, KITTI t_err "
-          f"{metric['kitti']['t_err_pct']:.2f} %")
+          f"{metric['ate_m']['rmse']:.3f} m, KITTI t_err {kitti}")
     print(f"results: {ev_dir / 'evaluation.json'}")
     print(f"run outputs: {run_dir}")
     return 0
