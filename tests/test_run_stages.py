@@ -119,3 +119,11 @@ def test_unusable_ground_truth_is_a_warning_not_a_lost_run(data_dir, tmp_path, c
     assert "evaluation against" in capsys.readouterr().err
     assert "skipped" in _summary(out)["evaluation"]
     assert (out / "trajectory.tum").exists()
+
+
+def test_speed_plot_overlays_gps_speed(data_dir, tmp_path):
+    out = tmp_path / "g"
+    assert main(["run", str(data_dir / "gopro/max-heromode.mp4"), "--out", str(out), "-q",
+                 "--speedometry", "on", "--gps", "auto", "--max-frames", "120"]) == 0
+    s = _summary(out)
+    assert s["outputs"]["speed_plot"] == "speed.png" and (out / "speed.png").exists()

@@ -74,10 +74,12 @@ def run(args: argparse.Namespace) -> int:
     prepare_output_dir(out, overwrite=True)
     extra: dict = {}
     speed_files = _speed_outputs(result, out, extra)
-    _ground_truth(args, result, out, extra)
-    _gps_check(args, result, out, extra)
-    files = write_run_outputs(result, out, extra)
-    files.update(speed_files)
+    gt_speed = _ground_truth(args, result, out, extra)
+    gps_speed = _gps_check(args, result, out, extra)
+    plot = _plot_speed(result, out, gt_speed or gps_speed)
+    if plot:
+        speed_files["speed_plot"] = plot
+    files = write_run_outputs(result, out, extra, speed_files)
     if not args.quiet:
         _report(result, files, out, extra)
     for w in result.warnings:
@@ -102,7 +104,7 @@ def _speed_factory(args: argparse.Namespace, cfg):
 
 
 def _speed_outputs(result, out: Path, extra: dict) -> dict:
-    """speed.csv, speed.png and the summary's speed section (reference curves added later)."""
+    """speed.csv and the summary's speed section (speed.png comes with its reference later)."""
     samples = result.speed_samples
     if not samples:
         return {}
@@ -115,88 +117,94 @@ def _speed_outputs(result, out: Path, extra: dict) -> dict:
     return {"speed_csv": write_speed_csv(out / "speed.csv", samples)}
 
 
-def _plot_speed(result, out: Path, reference=None, label: str = "reference") -> Path | None:
+def _plot_speed(result, out: Path, reference: tuple | None) -> Path | None:
+    """speed.png, with a reference curve (label, times, speeds) overlaid when there is one."""
     samples = result.speed_samples
     if not samples:
         return None
     from dashvo.speed import plot_speed
 
     unit = "m/s" if not result.speedometer.unit_free else "camera heights/s"
-    return plot_speed(out / "speed.png", samples, reference, unit=unit, reference_label=label)
+    label, curve = (reference[0], reference[1:]) if reference else ("reference", None)
+    return plot_speed(out / "speed.png", samples, curve, unit=unit, reference_label=label)
 
 
-def _ground_truth(args: argparse.Namespace, result, out: Path, extra: dict) -> None:
-    """Evaluate against --ground-truth, or the poses.txt a KITTI sequence brings along."""
+def _ground_truth(args: argparse.Namespace, result, out: Path, extra: dict) -> tuple | None:
+    """Evaluate against --ground-truth, or the poses.txt a KITTI sequence brings along.
+    Returns the ground truth's speed curve ("ground truth", times, speeds) for speed.png."""
     import numpy as np
+
+    from dashvo.errors import DashvoError
+    from dashvo.evaluation.report import evaluate_against_reference
 
     ref = args.ground_truth or result.source.ground_truth
     if ref is None:
-        _plot_speed(result, out)
-        return
-    from dashvo.evaluation.report import evaluate_against_reference
-
+        return None
     poses = np.array([r.pose for r in result.records])
-    times = result.times
     ids = np.array([r.frame for r in result.records])
-    from dashvo.errors import DashvoError
-
     align = "sim3" if result.unit == "unit-free" else "se3"
     try:
-        report = evaluate_against_reference(times, poses, ref, out / "evaluation", align=align,
-                                            est_frame_ids=ids)
+        report = evaluate_against_reference(result.times, poses, ref, out / "evaluation",
+                                            align=align, est_frame_ids=ids)
     except DashvoError as exc:  # the trajectory is still worth writing
         result.warnings.append(f"evaluation against {ref} skipped: {exc}")
         extra["evaluation"] = {"skipped": str(exc), "reference": str(ref)}
-        _plot_speed(result, out)
-        return
+        return None
     report["reference"] = str(ref)
     report["reference_source"] = "--ground-truth" if args.ground_truth else "sequence poses.txt"
     extra["evaluation"] = report
-    samples = result.speed_samples
-    if samples:
-        from dashvo.speed import compare_speed, reference_speed_from_poses
-        from dashvo.trajectory.readers import read_trajectory
+    if not result.speed_samples:
+        return None
+    from dashvo.speed import compare_speed, reference_speed_from_poses
+    from dashvo.trajectory.readers import read_trajectory
 
-        gt = read_trajectory(ref)
-        gt_times = gt.times if gt.times is not None else times[: len(gt.poses)]
-        rt, rv = reference_speed_from_poses(gt_times, gt.poses)
-        extra["speed"]["vs_ground_truth"] = compare_speed(samples, rt, rv)
-        _plot_speed(result, out, (rt, rv), "ground truth")
-    else:
-        _plot_speed(result, out)
+    gt = read_trajectory(ref)
+    gt_times = gt.times if gt.times is not None else result.times[: len(gt.poses)]
+    rt, rv = reference_speed_from_poses(gt_times, gt.poses)
+    extra["speed"]["vs_ground_truth"] = compare_speed(result.speed_samples, rt, rv)
+    return ("ground truth", rt, rv)
 
 
-def _gps_check(args: argparse.Namespace, result, out: Path, extra: dict) -> None:
-    """--gps auto|FILE: distance of the path from the GPS track, heading against the IMU."""
+def _gps_check(args: argparse.Namespace, result, out: Path, extra: dict) -> tuple | None:
+    """--gps auto|FILE: distance of the path from the GPS track, heading against the IMU.
+    Returns the GPS speed curve (label, times, speeds) in the run's speed unit for speed.png."""
     if not args.gps:
-        return
+        return None
     import numpy as np
 
     from dashvo.errors import DashvoError
-    from dashvo.telemetry.check import run_gps_check
+    from dashvo.telemetry.check import run_gps_check, run_rotation_check
+    from dashvo.telemetry.gpx import load_gps_track
 
     source = args.input if args.gps == "auto" else args.gps
     samples = result.speed_samples
     speed = np.array([s.smoothed for s in samples]) if samples else None
+    rotations = np.array([r.pose[:3, :3] for r in result.records])
     try:
-        check = run_gps_check(source, result.times, result.positions,
-                              rotations=np.array([r.pose[:3, :3] for r in result.records]),
-                              visual_speed=speed, video=args.input, out_dir=out)
+        track = load_gps_track(source)
+        check = run_gps_check(source, result.times, result.positions, rotations=rotations,
+                              visual_speed=speed, video=args.input, out_dir=out, track=track)
     except DashvoError as exc:
         result.warnings.append(f"GPS check skipped: {exc}")
         extra["gps"] = {"skipped": str(exc)}
-        if result.source.kind == "video":
-            from dashvo.telemetry.check import run_rotation_check
-
-            rot, warnings = run_rotation_check(
-                args.input, result.times, np.array([r.pose[:3, :3] for r in result.records]))
+        if result.source.kind == "video":  # a gyro may be there without GPS
+            rot, warnings = run_rotation_check(args.input, result.times, rotations)
+            result.warnings.extend(warnings)
             if rot:
                 extra["rotation_check"] = rot
-        return
+        return None
     result.warnings.extend(check.get("warnings", []))
     extra["gps"] = check["gps"]
     if check.get("rotation"):
         extra["rotation_check"] = check["rotation"]
+    if not samples or track.speed2d is None:
+        return None
+    if result.unit == "m":
+        return ("GPS speed (2D)", track.t, track.speed2d)
+    factor = check["gps"].get("speed_factor")  # GPS speed / visual speed
+    if not factor or not np.isfinite(factor):
+        return None
+    return (f"GPS speed / {factor:.3g}", track.t, track.speed2d / factor)
 
 
 def _report(result, files, out: Path, extra: dict) -> None:

@@ -75,7 +75,7 @@ class MosseBank:
     def _spectra(self, image: np.ndarray, centres: np.ndarray) -> np.ndarray:
         patches = preprocess(extract_patches(image, centres, self.size), self.window)
         # one worker: the second core is busy with the motion thread and the decoder
-        return sfft.rfft2(patches.astype(np.float32), workers=1)
+        return sfft.rfft2(patches.astype(np.float32, copy=False), workers=1)
 
     def init(self, slots: np.ndarray, image: np.ndarray, centres: np.ndarray) -> None:
         """Learn fresh filters for `slots` from the patches at `centres` (N, 2)."""

@@ -14,15 +14,11 @@ from dashvo.outputs import write_with  # noqa: E402
 
 
 def plot_trajectory(path: str | Path, positions: np.ndarray, title: str, unit: str = "units",
-                    lost: np.ndarray | None = None, reference: np.ndarray | None = None) -> Path:
-    """Top-down view (x right, z forward) of `positions` (N, 3), start and end marked.
-
-    `lost` (N,) bool marks frames where tracking was lost; `reference` (M, 3) is overlaid.
-    """
+                    lost: np.ndarray | None = None) -> Path:
+    """Top-down view (x right, z forward) of `positions` (N, 3), start and end marked;
+    `lost` (N,) bool marks frames where tracking was lost."""
     fig, ax = plt.subplots(figsize=(7, 7), dpi=110)
     x, z = positions[:, 0], positions[:, 2]
-    if reference is not None and len(reference):
-        ax.plot(reference[:, 0], reference[:, 2], color="0.6", lw=2.5, label="reference")
     ax.plot(x, z, color="tab:blue", lw=1.8, label="dashvo")
     if lost is not None and lost.any():
         ax.scatter(x[lost], z[lost], s=10, color="tab:red", zorder=3, label="tracking lost")

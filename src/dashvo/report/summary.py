@@ -27,9 +27,10 @@ def _json_default(o):
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
-def write_run_outputs(result: RunResult, out: Path, extra_summary: dict | None = None
-                      ) -> dict[str, Path]:
-    """The trajectory files, the plot and summary.json in `out`; returns them by name."""
+def write_run_outputs(result: RunResult, out: Path, extra_summary: dict | None = None,
+                      other_files: dict[str, Path] | None = None) -> dict[str, Path]:
+    """The trajectory files, the plot and summary.json in `out`; returns them by name.
+    `other_files` (written by other stages) are listed in the summary too."""
     rec = result.records
     times = [r.time for r in rec]
     poses = [r.pose for r in rec]
@@ -47,6 +48,7 @@ def write_run_outputs(result: RunResult, out: Path, extra_summary: dict | None =
     summary = summary_dict(result)
     if extra_summary:
         summary.update(extra_summary)
+    files.update(other_files or {})
     summary["outputs"] = {k: v.name for k, v in files.items()} | {"summary": "summary.json"}
     files["summary"] = write_json(out / "summary.json", summary)
     return files

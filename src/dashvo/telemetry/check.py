@@ -22,7 +22,7 @@ def run_gps_check(gps_source: str | os.PathLike, times: np.ndarray, positions: n
                   *, rotations: np.ndarray | None = None, visual_speed: np.ndarray | None = None,
                   video: str | os.PathLike | None = None, out_dir: str | os.PathLike | None = None,
                   align: str = "2d", time_offset: float = 0.0, min_fix: int = 3,
-                  max_dop: float | None = 5.0) -> dict:
+                  max_dop: float | None = 5.0, track=None) -> dict:
     """Verify a VO run against GPS (and the IMU when the video has one).
 
     gps_source: the GoPro video itself (for `--gps auto`), a raw GPMF file, or a GPX/CSV from
@@ -33,8 +33,9 @@ def run_gps_check(gps_source: str | os.PathLike, times: np.ndarray, positions: n
     trajectory_geo.gpx, trajectory_geo.geojson into `out_dir` when given.
 
     Returns {"gps": verification summary (+ "source", "points", "dropped"), "rotation":
-    heading summary or None, "outputs": {name: path}, "warnings": [...]}. Raises DashvoError
-    when the GPS cannot be used (no track, never locked, no time overlap).
+    heading summary or None, "outputs": {name: path}, "warnings": [...]}. `track`: a GpsTrack
+    already loaded from `gps_source` (e.g. to plot its speed too), so it is not read twice.
+    Raises DashvoError when the GPS cannot be used (no track, never locked, no time overlap).
     """
     from dashvo.telemetry.gpx import GOPRO_VIDEO_SUFFIXES, load_gps_track
     from dashvo.telemetry.verify import (
@@ -42,7 +43,8 @@ def run_gps_check(gps_source: str | os.PathLike, times: np.ndarray, positions: n
         verify_trajectory,
     )
 
-    gps = load_gps_track(gps_source, time_offset=time_offset, min_fix=min_fix, max_dop=max_dop)
+    gps = track if track is not None else load_gps_track(
+        gps_source, time_offset=time_offset, min_fix=min_fix, max_dop=max_dop)
     res = verify_trajectory(times, positions, gps, visual_speed=visual_speed, align=align)
     out: dict = {"gps": {**verification_summary(res), "source": str(gps_source),
                          "stream": gps.source, "points": len(gps), "dropped": {
