@@ -39,6 +39,27 @@ def test_flat_ground_distance_matches_method_formula():
     assert g.horizon_row == 200.0
 
 
+@pytest.mark.parametrize("pitch_deg", [0.0, 8.0])
+def test_single_rows_and_arrays_give_the_same_distances(pitch_deg):
+    """The speedometer calls the model with one float per road point (a scalar fast path)."""
+    g = GroundModel(f=600.0, cy=240.0, height=1.4, pitch=math.radians(pitch_deg))
+    rows = np.array([100.0, 150.0, 200.0, 240.0, 250.0, 300.0, 470.0])
+    single = np.array([g.distance(float(v)) for v in rows])
+    assert all(isinstance(z, float) for z in single)
+    np.testing.assert_allclose(single, g.distance(rows), rtol=1e-12, equal_nan=True)
+    z = np.array([2.0, 7.5, 30.0])
+    np.testing.assert_allclose([g.row(float(d)) for d in z], g.row(z), rtol=1e-12)
+
+
+def test_kcf_patches_have_fast_fft_windows():
+    from dashvo.speed.road_tracker import fast_kcf_patch
+
+    sizes = [fast_kcf_patch(p, 24, 32) for p in range(24, 33)]
+    assert sizes == [24, 25, 25, 27, 27, 30, 30, 30, 32]  # windows 48, 50, 54, 60, 64
+    assert all(24 <= p <= 32 for p in sizes)
+    assert fast_kcf_patch(29, 29, 29) == 29  # no fast size allowed: the size asked for
+
+
 def test_speed_formula_from_two_rows():
     g = GroundModel(f=700.0, cy=180.0, height=1.65)
     # a point 20 m ahead, 12 m/s, 0.1 s later it is 18.8 m ahead

@@ -29,9 +29,15 @@ class GroundModel:
         """Image row (px) of the horizon, where ground distance becomes infinite."""
         return self.cy - self.f * math.tan(self.pitch)
 
-    def distance(self, v: np.ndarray | float) -> np.ndarray:
+    def distance(self, v: np.ndarray | float) -> np.ndarray | float:
         """Forward ground distance (unit of `height`) of rows `v` (px); NaN at or above the
-        horizon."""
+        horizon. A float row gives a float (the per-point path, called for every road point)."""
+        if isinstance(v, float):
+            if self.pitch == 0.0:
+                d = v - self.cy
+                return self.f * self.height / d if d > 0 else math.nan
+            angle = self.pitch + math.atan((v - self.cy) / self.f)
+            return self.height / math.tan(angle) if 0.0 < angle < math.pi / 2 else math.nan
         v = np.asarray(v, dtype=np.float64)
         if self.pitch == 0.0:
             d = v - self.cy
@@ -43,8 +49,12 @@ class GroundModel:
             z = self.height / np.tan(angle)
         return np.where((angle > 0) & (angle < math.pi / 2), z, np.nan)
 
-    def row(self, z: np.ndarray | float) -> np.ndarray:
+    def row(self, z: np.ndarray | float) -> np.ndarray | float:
         """Image row (px) of ground points at forward distance `z` (> 0, unit of `height`)."""
+        if isinstance(z, float):
+            if self.pitch == 0.0:
+                return self.cy + self.f * self.height / z
+            return self.cy + self.f * math.tan(math.atan2(self.height, z) - self.pitch)
         z = np.asarray(z, dtype=np.float64)
         if self.pitch == 0.0:
             return self.cy + self.f * self.height / z

@@ -18,10 +18,11 @@ def cut_patch(image: np.ndarray, x: float, y: float, size: int) -> np.ndarray:
 
 
 def _parabola(a: float, b: float, c: float) -> float:
+    a, b, c = float(a), float(b), float(c)
     denom = a - 2.0 * b + c
     if abs(denom) < 1e-9:
         return 0.0
-    return float(np.clip(0.5 * (a - c) / denom, -0.5, 0.5))
+    return min(max(0.5 * (a - c) / denom, -0.5), 0.5)
 
 
 def refine(image: np.ndarray, template: np.ndarray, x: float, y: float,

@@ -15,6 +15,14 @@ import numpy as np
 from dashvo.speed.refine import cut_patch, refine
 
 
+def fast_kcf_patch(patch: int, lo: int, hi: int) -> int:
+    """The patch size in [lo, hi] nearest to `patch` whose KCF window (2 patches) OpenCV's DFT
+    transforms fast (a size with no prime factor above 5), else `patch` itself. An update costs
+    0.3-0.4 ms for patches of 24, 25 or 27 px but 1.0 ms for 29 or 31 (window 58 = 2 x 29)."""
+    fast = [p for p in range(lo, hi + 1) if cv2.getOptimalDFTSize(2 * p) == 2 * p]
+    return min(fast, key=lambda p: (abs(p - patch), p)) if fast else patch
+
+
 def _kcf(threshold: float) -> cv2.Tracker:
     """KCF on grey-level features only. OpenCV 5.1's defaults (colour names) fail on one-channel
     images and cost 2-3x more; grey features compressed to one channel work on grey crops."""

@@ -37,7 +37,7 @@ from dashvo.speed.region import (
     texture_score,
     trapezoid_corners,
 )
-from dashvo.speed.road_tracker import RoadTracker
+from dashvo.speed.road_tracker import RoadTracker, fast_kcf_patch
 
 
 @dataclass
@@ -78,6 +78,7 @@ class Speedometer:
                  camera_pitch_deg: float | None = None):
         self.cfg = cfg.validate()
         self.camera = camera
+        self._distorted = camera.has_distortion
         self.height, self.height_source = _resolve_height(cfg, camera_height)
         pitch_deg, self.horizon_source = _resolve_pitch(cfg, camera, camera_pitch_deg)
         self._pitch_given = camera_pitch_deg is not None
@@ -286,16 +287,10 @@ class Speedometer:
         return 0 <= x < w and 0 <= y < h and bool(self._mask[y, x])
 
     def _undistort(self, xy: np.ndarray) -> tuple[float, float]:
-        if self.camera.has_distortion:
+        if self._distorted:
             u = self.camera.undistort_points(xy.reshape(1, 2))[0]
             return float(u[0]), float(u[1])
         return float(xy[0]), float(xy[1])
-
-    def _rows(self, xy: np.ndarray) -> float:
-        """Undistorted image row of the image point `xy` (x, y px)."""
-        if self.camera.has_distortion:
-            return float(self.camera.undistort_points(xy.reshape(1, 2))[0, 1])
-        return float(xy[1])
 
     def _predict(self, p: _RoadPoint, dt: float | None) -> np.ndarray:
         """Where the point should be in this frame: its row moved by the ground distance the
@@ -306,11 +301,11 @@ class Speedometer:
         s = p.speed if np.isfinite(p.speed) else self._last_speed
         if not np.isfinite(s) or s <= 0:
             return xy
-        z = float(self.ground.distance(xy[1]))
-        if not np.isfinite(z):
+        z = self.ground.distance(float(xy[1]))
+        if not math.isfinite(z):
             return xy
         z_next = max(z - s * dt, 0.3 * z)
-        v_next = float(self.ground.row(z_next))
+        v_next = self.ground.row(z_next)
         vh = self.ground.horizon_row
         x_next = self.camera.cx + (xy[0] - self.camera.cx) * (v_next - vh) / max(xy[1] - vh, 1.0)
         return np.array([x_next, v_next])
@@ -334,8 +329,9 @@ class Speedometer:
                 continue
             if not cfg.allow_reverse and xy[1] < before[1] - cfg.max_rise:
                 continue  # a road point ahead moves down the image when driving forward
-            p.rows.append((time, self._rows(xy)))
-            p.xy.append(self._undistort(xy))
+            u = self._undistort(xy)
+            p.rows.append((time, u[1]))
+            p.xy.append(u)
             while len(p.rows) > cfg.baseline + 1:
                 p.rows.popleft()
                 p.xy.popleft()
@@ -343,8 +339,9 @@ class Speedometer:
             t1, v1 = p.rows[-1]
             if t1 > t0:
                 self._frame_meas.append((v0, v1, t1 - t0, p.rows[-2][1]))
-            s = float(self.ground.speed(v0, v1, t1 - t0)) if t1 > t0 else float("nan")
-            if np.isfinite(s) and abs(s) <= cfg.max_speed:
+            s = ((self.ground.distance(v0) - self.ground.distance(v1)) / (t1 - t0)
+                 if t1 > t0 else math.nan)
+            if math.isfinite(s) and abs(s) <= cfg.max_speed:
                 p.speed = s
                 speeds.append(s)
             if self._foe is not None and len(p.xy) >= 2:
@@ -377,7 +374,8 @@ class Speedometer:
         cfg = self.cfg
         span = max(self._row_hi - self._row_lo, 1.0)
         a = min(max((y - self._row_lo) / span, 0.0), 1.0)
-        return int(round(cfg.patch_min + a * (cfg.patch_max - cfg.patch_min)))
+        patch = int(round(cfg.patch_min + a * (cfg.patch_max - cfg.patch_min)))
+        return fast_kcf_patch(patch, cfg.patch_min, cfg.patch_max)
 
     def _sample(self, image: np.ndarray, time: float) -> None:
         cfg = self.cfg
@@ -395,8 +393,9 @@ class Speedometer:
             tracker = RoadTracker(image, x, y, patch, cfg.kcf_threshold, cfg.refine_radius,
                                   cfg.min_ncc)
             point = _RoadPoint(tracker, self._frame)
-            point.rows.append((time, self._rows(tracker.position)))
-            point.xy.append(self._undistort(tracker.position))
+            u = self._undistort(tracker.position)
+            point.rows.append((time, u[1]))
+            point.xy.append(u)
             self._points.append(point)
             added += 1
 
