@@ -4,8 +4,11 @@
         [--repeat 10] [--rounds 3]
 
 Prints frames/s of (a) decoding alone and (b) the whole pipeline, their ratio (machines here are
-shared and noisy: the ratio is the figure to compare), seconds per stage, and the peak resident
-memory of a run on the clip and on the clip looped `--repeat` times, each in a fresh process.
+shared and noisy: the ratio is the figure to compare), seconds per stage, (c) the time per frame
+that visual speedometry adds, with the stage on its own thread (the default) and on the main
+thread, and the peak resident memory of a run on the clip and on the clip looped `--repeat`
+times. Every run is a fresh process; rounds are interleaved so that all variants see the same
+machine load.
 """
 
 from __future__ import annotations
@@ -42,7 +45,8 @@ def decode_only(path: Path, width: int) -> tuple[int, float]:
     return n, time.perf_counter() - t
 
 
-def pipeline(path: Path, repeat: int, speed: bool = False, height: float = 1.5) -> dict:
+def pipeline(path: Path, repeat: int, speed: str = "", height: float = 1.5) -> dict:
+    """One timed run; `speed` "" (no speedometry), "threaded" (the default) or "serial"."""
     from dashvo.config import load_config
     from dashvo.input import open_source
     from dashvo.pipeline import VisualOdometry
@@ -56,6 +60,7 @@ def pipeline(path: Path, repeat: int, speed: bool = False, height: float = 1.5) 
         from dashvo.speed import make_speedometer
 
         cfg.speed.enabled = True
+        cfg.speed.threaded = speed == "threaded"
         meter = make_speedometer(cam, cfg.speed, camera_height=height)
     vo = VisualOdometry(cam, cfg, meter, src.fps)
     t = time.perf_counter()
@@ -70,18 +75,27 @@ def pipeline(path: Path, repeat: int, speed: bool = False, height: float = 1.5) 
     st = vo.times
     return {"frames": n, "seconds": wall, "track": st.track, "detect": st.detect,
             "motion": st.motion, "motion_wait": st.motion_wait, "speed": st.speed,
+            "speed_wait": st.speed_wait,
             "finish": finish,
             "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+
+
+def _fps(run: dict) -> float:
+    return run["frames"] / run["seconds"]
+
+
+def _pct(ratio: float) -> str:
+    return f"{100 * (ratio - 1):+.1f}%"
 
 
 def child(args: argparse.Namespace) -> None:
     print(json.dumps(pipeline(args.path, args.repeat, args.speed)))
 
 
-def run_child(path: Path, repeat: int, speed: bool = False) -> dict:
+def run_child(path: Path, repeat: int, speed: str = "") -> dict:
     cmd = [sys.executable, __file__, "--child", "--clip", str(path), "--repeat", str(repeat)]
     if speed:
-        cmd.append("--speed")
+        cmd += ["--speed", speed]
     out = subprocess.run(cmd, capture_output=True, text=True, check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -92,7 +106,7 @@ def main() -> None:
                     help="path, absolute or under DASHVO_DATA")
     ap.add_argument("--repeat", type=int, default=10, help="loops of the clip for memory")
     ap.add_argument("--rounds", type=int, default=3, help="timed rounds (best is reported)")
-    ap.add_argument("--speed", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--speed", default="", help=argparse.SUPPRESS)
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     path = Path(args.clip)
@@ -109,45 +123,44 @@ def main() -> None:
     from dashvo.config import load_config
 
     width = load_config().input.process_width
-    try:
-        import dashvo.speed as speed_mod
-
-        has_speed = hasattr(speed_mod, "make_speedometer")
-    except ImportError:
-        has_speed = False
-    decode, full, with_speed = [], [], []
+    variants = ("threaded", "serial")
+    decode, full = [], []
+    with_speed: dict[str, list[dict]] = {v: [] for v in variants}
     for _ in range(args.rounds):  # interleaved, so all see the same machine load
         n, s = decode_only(path, width)
         decode.append(n / s)
         full.append(run_child(path, 1))
-        if has_speed:
-            with_speed.append(run_child(path, 1, speed=True))
-    best = max(full, key=lambda r: r["frames"] / r["seconds"])
+        for v in variants:
+            with_speed[v].append(run_child(path, 1, speed=v))
+    best = max(full, key=_fps)
     dec_fps = max(decode)
-    fps = best["frames"] / best["seconds"]
+    fps = _fps(best)
     print(f"clip: {path.name}, {best['frames']} frames, processed at {width} px width")
     print(f"decode only     : {dec_fps:8.1f} frames/s")
     print(f"whole pipeline  : {fps:8.1f} frames/s   (best of {args.rounds})")
     print(f"ratio           : {fps / dec_fps:8.3f}  (pipeline / decode)")
     per = {k: 1000 * best[k] / best["frames"]
-           for k in ("track", "detect", "motion", "motion_wait", "speed")}
-    main_thread = per["track"] + per["detect"] + per["motion_wait"] + per["speed"]
+           for k in ("track", "detect", "motion", "motion_wait")}
+    main_thread = per["track"] + per["detect"] + per["motion_wait"]
     rest = 1000 * best["seconds"] / best["frames"] - main_thread
     print("ms per frame    : " + ", ".join(f"{k} {v:.2f}" for k, v in per.items())
           + f", decode+other {rest:.2f}")
     print("                  (motion runs on a worker thread; motion_wait is what the main "
           "thread spent waiting for it)")
-    if has_speed:
-        bs = max(with_speed, key=lambda r: r["frames"] / r["seconds"])
-        ms_base = 1000 * best["seconds"] / best["frames"]
-        ms_speed = 1000 * bs["seconds"] / bs["frames"]
-        print(f"with speedometry: {bs['frames'] / bs['seconds']:8.1f} frames/s, "
-              f"speed stage {1000 * bs['speed'] / bs['frames']:.2f} ms/frame "
-              f"(+{100 * bs['speed'] / best['seconds']:.1f}% of the pipeline's time), "
-              f"+{100 * (ms_speed / ms_base - 1):.1f}% time per frame in all")
-        print("                  ms per frame: " + ", ".join(
-            f"{k} {1000 * bs[k] / bs['frames']:.2f}" for k in ("track", "detect", "motion_wait",
-                                                                 "finish")))
+    print("with speedometry (time per frame against the pipeline without it):")
+    for v in variants:
+        runs = with_speed[v]
+        bs = max(runs, key=_fps)
+        ratios = sorted(_fps(f) / _fps(w) for f, w in zip(full, runs, strict=True))
+        label = ("threaded (default)" if v == "threaded" else "serial (speed.threaded = false)")
+        print(f"  {label:31s}: {_fps(bs):6.1f} frames/s, best against best "
+              f"{_pct(_fps(best) / _fps(bs))}, per round " + ", ".join(_pct(r) for r in ratios)
+              + f" (median {_pct(ratios[len(ratios) // 2])})")
+        print("  " + " " * 31 + ": ms per frame " + ", ".join(
+            f"{k} {1000 * bs[k] / bs['frames']:.2f}"
+            for k in ("speed", "speed_wait", "track", "detect", "motion_wait", "finish")))
+    print("  (speed: the stage's own time, on its thread; speed_wait: what the main thread "
+          "spent waiting for it)")
     looped = run_child(path, args.repeat)
     print(f"peak memory     : {best['peak_rss_mb']:8.1f} MB for {best['frames']} frames, "
           f"{looped['peak_rss_mb']:.1f} MB for {looped['frames']} frames ({args.repeat}x looped)")

@@ -191,3 +191,26 @@ def test_dashcam_highway_speed_with_principal_point_horizon(dashcam):
     frames, cam = dashcam
     _, _, final = run(frames, cam, SpeedConfig(horizon="principal"), camera_height=1.35)
     assert 20.0 < float(np.median([s.smoothed for s in final])) < 35.0
+
+
+def test_speed_on_its_own_thread_gives_the_same_run(kitti):
+    """The pipeline measures speed on a worker thread while it tracks the same frame: the run
+    must be the one a single thread gives (no shared state raced)."""
+    from dashvo.config import load_config
+    from dashvo.pipeline import VisualOdometry
+
+    frames, cam, _, _ = kitti
+    results = []
+    for threaded in (True, False):
+        cfg = load_config()
+        cfg.speed.enabled, cfg.speed.threaded = True, threaded
+        vo = VisualOdometry(cam, cfg, Speedometer(cam, cfg.speed, camera_height=KITTI_HEIGHT),
+                            fps=10.0)
+        for f in frames:
+            vo.process(f)
+        records = vo.finish()
+        results.append(([r.speed for r in records], [s.smoothed for s in vo.speed_samples],
+                        np.array([r.pose for r in records])))
+    assert results[0][0] == results[1][0] and results[0][1] == results[1][1]
+    assert len(results[0][1]) == len(frames) and max(results[0][1]) > 5.0
+    np.testing.assert_array_equal(results[0][2], results[1][2])

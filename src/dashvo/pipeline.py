@@ -28,6 +28,13 @@ def _timed_estimate(*args) -> tuple[MotionEstimate, float]:
     return estimate_motion(*args), time.perf_counter() - t
 
 
+def _timed_speed(source: SpeedSource, frame: Frame) -> tuple[float, float]:
+    """The source's smoothed speed for `frame` (0 when it has none) and the seconds it took."""
+    t = time.perf_counter()
+    speed = float(source.update(frame).smoothed)
+    return (speed if np.isfinite(speed) else 0.0), time.perf_counter() - t
+
+
 class SpeedSource(Protocol):
     """Anything that gives a forward speed per frame (visual speedometry, GPS, ...)."""
 
@@ -63,7 +70,8 @@ class StageTimes:
     track: float = 0.0
     detect: float = 0.0
     motion: float = 0.0  # essential matrix + refinement, on whichever thread ran it
-    speed: float = 0.0
+    speed: float = 0.0  # speed source, on whichever thread ran it
+    speed_wait: float = 0.0  # time the tracking thread waited for the speed source
     motion_wait: float = 0.0  # time the tracking thread waited for the motion worker
     frames: int = 0
 
@@ -96,9 +104,15 @@ class VisualOdometry:
         # core while the next window's frames are tracked.
         self._executor = (ThreadPoolExecutor(1, thread_name_prefix="dashvo-motion")
                           if config.motion.threaded else None)
+        # The speed source (KCF, OpenCV) measures a frame on its own thread while the same
+        # frame's features are tracked; it is joined before anything else touches it.
+        self._speed_executor = (ThreadPoolExecutor(1, thread_name_prefix="dashvo-speed")
+                                if speed is not None and config.speed.threaded else None)
 
     def process(self, frame: Frame) -> FrameResult:
         """Run all stages on the next frame (frames must come in order)."""
+        speed_job = (self._speed_executor.submit(_timed_speed, self.speed, frame)
+                     if self._speed_executor is not None else None)
         t0 = time.perf_counter()
         stats = self.tracker.process(frame.image, frame.index)
         t1 = time.perf_counter()
@@ -108,9 +122,12 @@ class VisualOdometry:
         speed = 1.0
         if self.speed is not None:
             ts = time.perf_counter()
-            speed = float(self.speed.update(frame).smoothed)
-            speed = speed if np.isfinite(speed) else 0.0
-            self.times.speed += time.perf_counter() - ts
+            if speed_job is not None:
+                speed, seconds = speed_job.result()
+                self.times.speed_wait += time.perf_counter() - ts
+            else:
+                speed, seconds = _timed_speed(self.speed, frame)
+            self.times.speed += seconds
         first = self._last_time is None
         dt = 0.0 if first else frame.time - self._last_time
         self._last_time = frame.time
@@ -198,9 +215,10 @@ class VisualOdometry:
         if self._frames_in_window > 0 and self.integrator._pending:
             self._keyframe(self.integrator._pending[-1])
         self._resolve()
-        if self._executor is not None:
-            self._executor.shutdown()
-            self._executor = None
+        for ex in (self._executor, self._speed_executor):
+            if ex is not None:
+                ex.shutdown()
+        self._executor = self._speed_executor = None
         if self._lost_since is not None:
             last = self.integrator._pending[-1] if self.integrator._pending else (
                 self.integrator.records[-1])

@@ -82,6 +82,7 @@ class SpeedConfig:
     max_speed: float = 60.0  # camera heights per second; faster point speeds are rejected
     allow_reverse: bool = False  # False: combined speeds below zero are clipped to zero, and
     max_rise: float = 1.0  # a point whose row rises more than this (px/frame) is dropped
+    threaded: bool = True  # measure each frame on a worker thread while its features are tracked
     seed: int = 0  # random sampling is reproducible
 
     def validate(self) -> SpeedConfig:
