@@ -1,7 +1,7 @@
 """Throughput and memory of the pipeline against decoding alone, in the same run.
 
     DASHVO_DATA=../shared/data python bench/throughput.py [--clip gopro/max-heromode.mp4]
-        [--repeat 10] [--rounds 3]
+        [--repeat 10] [--rounds 5]
 
 Prints frames/s of (a) decoding alone and (b) the whole pipeline, their ratio (machines here are
 shared and noisy: the ratio is the figure to compare), seconds per stage, (c) the time per frame
@@ -105,7 +105,8 @@ def main() -> None:
     ap.add_argument("--clip", default="gopro/max-heromode.mp4",
                     help="path, absolute or under DASHVO_DATA")
     ap.add_argument("--repeat", type=int, default=10, help="loops of the clip for memory")
-    ap.add_argument("--rounds", type=int, default=3, help="timed rounds (best is reported)")
+    ap.add_argument("--rounds", type=int, default=5,
+                    help="timed rounds (best and median are reported)")
     ap.add_argument("--speed", default="", help=argparse.SUPPRESS)
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
