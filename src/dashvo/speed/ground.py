@@ -63,8 +63,9 @@ class GroundModel:
     def speed(self, v_old: np.ndarray, v_new: np.ndarray, dt: np.ndarray | float) -> np.ndarray:
         """Forward speed (unit of `height` per second) of road points that moved from rows
         `v_old` to rows `v_new` (px) in `dt` seconds: (Z(v_old) - Z(v_new)) / dt. NaN where a
-        row is at or above the horizon."""
-        return (self.distance(v_old) - self.distance(v_new)) / np.asarray(dt, dtype=np.float64)
+        row is at or above the horizon. Float rows and `dt` give a float."""
+        ds = self.distance(v_old) - self.distance(v_new)
+        return ds / dt if isinstance(ds, float) else ds / np.asarray(dt, dtype=np.float64)
 
 
 def pitch_from_horizon(horizon_row: float, f: float, cy: float) -> float:

@@ -1,6 +1,6 @@
 """One road point tracked by OpenCV's KCF on a small crop that follows a predicted position.
 
-KCF searches only a window about 2.5 patches wide around where the point was. Road points low in
+KCF searches only a window two patches wide around where the point was. Road points low in
 the image move tens of pixels a frame (KITTI at 10 Hz), so each tracker is fed a fixed-size crop
 of the frame whose origin is moved by the predicted displacement: in crop coordinates the point
 is expected where it was, which is exactly where KCF looks. KCF reports whole crop pixels; the
@@ -9,12 +9,15 @@ crop origin is sub-pixel, so frame positions are not rounded to whole pixels.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import cv2
 import numpy as np
 
 from dashvo.speed.refine import cut_patch, refine
 
 
+@lru_cache(maxsize=64)  # called for every new road point; the answer depends on its ints only
 def fast_kcf_patch(patch: int, lo: int, hi: int) -> int:
     """The patch size in [lo, hi] nearest to `patch` whose KCF window (2 patches) OpenCV's DFT
     transforms fast (a size with no prime factor above 5), else `patch` itself. An update costs

@@ -262,8 +262,8 @@ class Speedometer:
     def _setup_region(self, width: int, height: int) -> None:
         cfg = self.cfg
         self.camera.check_frame_size(width, height)
-        # KCF's search window (2.5 patches) must stay inside the image: rows replicated past the
-        # border are constant down a column, and a point there sticks at the edge.
+        # KCF's search window (2 patches; 2.5 with a margin) must stay inside the image: rows
+        # replicated past the border are constant down a column, and a point there sticks.
         margin = int(np.ceil(1.25 * cfg.patch_max)) + 1
         if cfg.region == "mask":
             from dashvo.speed.io import read_mask
@@ -339,8 +339,7 @@ class Speedometer:
             t1, v1 = p.rows[-1]
             if t1 > t0:
                 self._frame_meas.append((v0, v1, t1 - t0, p.rows[-2][1]))
-            s = ((self.ground.distance(v0) - self.ground.distance(v1)) / (t1 - t0)
-                 if t1 > t0 else math.nan)
+            s = self.ground.speed(v0, v1, t1 - t0) if t1 > t0 else math.nan
             if math.isfinite(s) and abs(s) <= cfg.max_speed:
                 p.speed = s
                 speeds.append(s)
