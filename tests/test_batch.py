@@ -263,3 +263,37 @@ def test_a_batch_fuses_each_run_with_its_gps(data_dir, tmp_path):
     assert kitti["fusion"]["status"] != "fused"
     assert not (out / "snippet_a" / "trajectory_fused.tum").exists()
     assert any("fus" in w for w in kitti["warnings"])
+
+
+def test_an_unreachable_ray_address_fails_fast_with_a_clear_error(inputs, tmp_path):
+    """Nothing listens at the address: a one-line error and exit 2 within seconds, not
+    ray.init's minutes of retries; the output folder is not made."""
+    import socket
+
+    pytest.importorskip("ray", reason='Ray is an extra: pip install -e ".[test,ray]"')
+    with socket.socket() as s:  # a port that was free a moment ago
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    out = tmp_path / "ray"
+    start = time.monotonic()
+    code, err = _batch(inputs[:1], out, "--ray", f"127.0.0.1:{port}")
+    assert code == 2 and len(err) == 1 and f"cannot reach Ray at 127.0.0.1:{port}" in err[0]
+    assert time.monotonic() - start < 30
+    assert not out.exists()
+
+
+def test_ray_addresses_are_parsed_and_a_silent_host_times_out():
+    from dashvo.batch.ray_pool import check_reachable, host_port
+    from dashvo.errors import DashvoError
+
+    assert host_port("10.0.0.5:6379") == ("10.0.0.5", 6379)
+    assert host_port("ray://head.example:10001") == ("head.example", 10001)
+    assert host_port("ray://head.example") == ("head.example", 10001)
+    assert host_port("[::1]:6379") == ("::1", 6379)
+    for bad in ("head", "head:port", ":6379", "head:0"):
+        with pytest.raises(DashvoError, match="is not HOST:PORT"):
+            host_port(bad)
+    start = time.monotonic()
+    with pytest.raises(DashvoError, match="cannot reach Ray at 192.0.2.1:6379"):
+        check_reachable("192.0.2.1:6379", timeout=0.5)  # TEST-NET-1: nothing answers
+    assert time.monotonic() - start < 10

@@ -10,6 +10,7 @@ node. Frame counts come back through a small actor (no CPU of its own), once a s
 from __future__ import annotations
 
 import logging
+import socket
 import time
 from typing import Any
 
@@ -18,6 +19,8 @@ from dashvo.batch.job import Job, JobOutcome, Outcome
 from dashvo.errors import DashvoError
 
 STOP_WAIT_S = 20.0
+# ray.init retries an address that does not answer for minutes: a plain TCP connect first
+REACH_TIMEOUT_S = 5.0
 
 
 def _import_ray() -> Any:
@@ -64,6 +67,8 @@ class RayPool:
                                       log_to_driver=False, configure_logging=True)
         if self.address is None:
             kwargs["num_cpus"] = self.workers
+        elif self.address != "auto":
+            check_reachable(self.address)
         try:
             ray.init(address=self.address, **kwargs)
         except (ConnectionError, RuntimeError, ValueError) as exc:
@@ -73,6 +78,7 @@ class RayPool:
         return True
 
     def run(self, tasks: list[Task], events: Events) -> None:
+        """Run every task on Ray, reporting progress and outcomes to `events`."""
         ray = _import_ray()
         started = self._connect(ray)
         remote = ray.remote(num_cpus=1, max_retries=0)(_execute)
@@ -115,3 +121,34 @@ class RayPool:
                 events.finished(refs.pop(ref), self._outcome(ray, ref))
         for i in refs.values():
             events.finished(i, JobOutcome(Outcome.INTERRUPTED, "interrupted"))
+
+
+def host_port(address: str) -> tuple[str, int]:
+    """(host, port) of a Ray address "HOST:PORT" or "ray://HOST:PORT" (Ray's client port
+    10001 when a ray:// address gives none); DashvoError when it is not one."""
+    rest = address[len("ray://"):] if address.startswith("ray://") else address
+    host, sep, port = rest.rpartition(":")
+    if not sep:
+        if address.startswith("ray://") and rest:
+            return rest, 10001
+        raise DashvoError(f"Ray address {address!r} is not HOST:PORT, ray://HOST:PORT, "
+                          "auto or local")
+    host = host.strip("[]")  # an IPv6 literal
+    if not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise DashvoError(f"Ray address {address!r} is not HOST:PORT, ray://HOST:PORT, "
+                          "auto or local")
+    return host, int(port)
+
+
+def check_reachable(address: str, timeout: float = REACH_TIMEOUT_S) -> None:
+    """DashvoError unless something accepts a TCP connection at the Ray `address` within
+    `timeout` s (no host, nothing listening, a firewall)."""
+    host, port = host_port(address)
+    try:
+        with socket.create_connection((host, port), timeout=timeout):
+            pass
+    except OSError as exc:
+        reason = "timed out" if isinstance(exc, TimeoutError) else \
+            (exc.strerror or str(exc) or type(exc).__name__)
+        raise DashvoError(f"cannot reach Ray at {address}: {reason} (is `ray start --head` "
+                          f"running there, and is port {port} open?)") from exc

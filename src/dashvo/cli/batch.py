@@ -70,8 +70,10 @@ def run(args: argparse.Namespace) -> int:
                      fuse=FuseMode(args.fuse))
     workers = args.workers or cpu_cores()
     if args.ray is not None:
-        from dashvo.batch.ray_pool import RayPool
+        from dashvo.batch.ray_pool import RayPool, check_reachable
 
+        if args.ray not in ("local", "auto"):
+            check_reachable(args.ray)  # before the batch folder is made or touched
         executor: Executor = RayPool(args.ray, workers)
     else:
         from dashvo.batch.local import LocalPool
