@@ -19,7 +19,9 @@ Runs per drive:
   `--speedometry on --gps auto` (visual speed against GPS speed; 70 deg guessed camera), the
   two commands of the README.
 - dashcam `dashcam/solidWhiteRight.mp4`: no ground truth; the median metric speed at the
-  assumed camera height DASHCAM_HEIGHT_M, for information only.
+  assumed camera height DASHCAM_HEIGHT_M, beside the speed the lane dashes pass at
+  (`dashvo.evaluation.lane_dashes`, the US federal 40 ft period: an independent reference
+  that needs no camera model; California's 48 ft would make it 20 % higher).
 The peer (`bench/peer.py`, mono-vo's method without ground-truth scale) runs once per
 KITTI drive and on the GoPro clip (90 deg, as dashvo's path run); it is deterministic.
 
@@ -33,6 +35,7 @@ cells; the bench goes on.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import os
@@ -210,6 +213,11 @@ COLUMNS = (
     Column("median_speed_mps", "v_med", "{:.1f}",
            f"dashcam (--camera-height {DASHCAM_HEIGHT_M}, assumed): median smoothed speed, m/s"
            " (no ground truth)"),
+    Column("lane_dash_mps", "v_lane", "{:.1f}",
+           "dashcam: speed from the lane dashes' passing frequency x 12.19 m (US federal "
+           "period), m/s"),
+    Column("lane_dash_err_pct", "lane%", "{:+.0f}",
+           "dashcam: v_med against v_lane, % (the assumed height and a guessed focal length)"),
     Column("wall_s", "time_s", "{:.0f}", "wall time of the row's runs (s)"),
 )
 # which columns each run fills
@@ -219,7 +227,7 @@ VARIANT_COLUMNS = {
                           "speed_med_rel_err_pct", "speed_corr"),
     ("gopro", "path"): ("gps_rms_m",),
     ("gopro", "speed"): ("gps_speed_corr",),
-    ("dashcam", "metric"): ("median_speed_mps",),
+    ("dashcam", "metric"): ("median_speed_mps", "lane_dash_mps", "lane_dash_err_pct"),
     ("kitti", "peer"): ("ate_pct", "heading_change_err_deg", "heading_max_err_deg"),
     ("gopro", "peer"): ("gps_rms_m",),
 }
@@ -409,6 +417,18 @@ def _dashvo_metrics(task: Task, out: Path, s: Settings, o: Outcome) -> None:
         samples = read_speed_csv(out / "speed.csv")
         m["median_speed_mps"] = float(np.median([x.smoothed for x in samples]))
         m["camera_height_m"] = DASHCAM_HEIGHT_M
+        m["lane_dash_mps"] = _lane_dash_speed(str(s.data / d.path))
+        m["lane_dash_err_pct"] = 100.0 * (m["median_speed_mps"] / m["lane_dash_mps"] - 1.0)
+
+
+@functools.cache
+def _lane_dash_speed(video: str) -> float:
+    """m/s at which the clip's lane dashes pass under the US federal 12.19 m period."""
+    from dashvo.evaluation.lane_dashes import dash_frequency
+    from dashvo.input.sources import open_source
+
+    src = open_source(video)
+    return dash_frequency((f.image for f in src), src.fps).speed()
 
 
 def _cross_check(o: Outcome, what: str, mine: float, own: float | None,
