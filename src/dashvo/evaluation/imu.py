@@ -7,7 +7,6 @@ compared with it over the frames both cover (`dashvo.evaluation.association`).
 
 from __future__ import annotations
 
-import itertools
 import math
 from collections.abc import Callable
 
@@ -16,17 +15,18 @@ import numpy as np
 from dashvo.errors import InputError
 from dashvo.evaluation.association import interpolation_mask
 from dashvo.evaluation.stats import error_stats
-from dashvo.telemetry.imu import (
+from dashvo.telemetry.imu import (  # noqa: F401 - fit_axis_mapping, relative_rotvecs: here too
     GOPRO_TO_CAMERA,
     Orientation,
+    fit_axis_mapping,
     gyro_axis_order,
     gyro_to_camera,
     integrate_gyro,
+    relative_rotvecs,
 )
 from dashvo.telemetry.streams import Stream
 from dashvo.trajectory.poses import (
     interpolate_rotations,
-    rot_to_rotvec,
     rotation_angle_deg,
     yaw_track_deg,
 )
@@ -123,25 +123,3 @@ def heading_summary(result: dict) -> dict:
     """The scalar part of a `gyro_heading_check` result, rounded."""
     return {k: (round(v, 3) if isinstance(v, float) and math.isfinite(v) else v)
             for k, v in result.items() if not isinstance(v, np.ndarray)}
-
-
-def fit_axis_mapping(rv_camera: np.ndarray, rv_body: np.ndarray) -> tuple[np.ndarray, float]:
-    """Best signed axis permutation P (det +1) with rv_camera ~ P @ rv_body, for (K, 3)
-    rotation vectors of the same intervals; returns (P, mean residual angle deg)."""
-    best, best_cost = np.eye(3), np.inf
-    for perm in itertools.permutations(range(3)):
-        for signs in itertools.product((1.0, -1.0), repeat=3):
-            P = np.zeros((3, 3))
-            for r, (c, s) in enumerate(zip(perm, signs)):
-                P[r, c] = s
-            if np.linalg.det(P) < 0:
-                continue
-            cost = float(np.linalg.norm(rv_camera - rv_body @ P.T, axis=1).mean())
-            if cost < best_cost:
-                best, best_cost = P, cost
-    return best, math.degrees(best_cost)
-
-
-def relative_rotvecs(R: np.ndarray, step: int = 1) -> np.ndarray:
-    """Rotation vectors (K, 3) of R[k]^T R[k+step] for rotations (N, 3, 3)."""
-    return np.array([rot_to_rotvec(R[k].T @ R[k + step]) for k in range(len(R) - step)])

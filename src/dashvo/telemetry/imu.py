@@ -17,11 +17,14 @@ The comparison with a VO run is `dashvo.evaluation.imu.gyro_heading_check`.
 
 from __future__ import annotations
 
+import itertools
+import math
+
 import numpy as np
 
 from dashvo.errors import InputError
 from dashvo.telemetry.streams import Stream, Telemetry
-from dashvo.trajectory.poses import quat_to_rot, rotvec_to_rot
+from dashvo.trajectory.poses import quat_to_rot, rot_to_rotvec, rotvec_to_rot
 
 # rows: camera x (right), y (down), z (forward) in GoPro body axes X, Y, Z
 GOPRO_TO_CAMERA = np.array([[-1.0, 0.0, 0.0],
@@ -106,3 +109,25 @@ def imu_orientation(tel: Telemetry, kind: str = "image") -> Orientation:
     R = np.transpose(Q, (0, 2, 1))
     R = np.einsum("ji,kjl->kil", R[0], R)
     return "orientation", np.asarray(c.times, float), R
+
+
+def fit_axis_mapping(rv_camera: np.ndarray, rv_body: np.ndarray) -> tuple[np.ndarray, float]:
+    """Best signed axis permutation P (det +1) with rv_camera ~ P @ rv_body, for (K, 3)
+    rotation vectors of the same intervals; returns (P, mean residual angle deg)."""
+    best, best_cost = np.eye(3), np.inf
+    for perm in itertools.permutations(range(3)):
+        for signs in itertools.product((1.0, -1.0), repeat=3):
+            P = np.zeros((3, 3))
+            for r, (c, s) in enumerate(zip(perm, signs)):
+                P[r, c] = s
+            if np.linalg.det(P) < 0:
+                continue
+            cost = float(np.linalg.norm(rv_camera - rv_body @ P.T, axis=1).mean())
+            if cost < best_cost:
+                best, best_cost = P, cost
+    return best, math.degrees(best_cost)
+
+
+def relative_rotvecs(R: np.ndarray, step: int = 1) -> np.ndarray:
+    """Rotation vectors (K, 3) of R[k]^T R[k+step] for rotations (N, 3, 3)."""
+    return np.array([rot_to_rotvec(R[k].T @ R[k + step]) for k in range(len(R) - step)])
