@@ -23,12 +23,13 @@ from dashvo.config import Config
 from dashvo.errors import DashvoError
 from dashvo.evaluation.alignment import AlignMode
 from dashvo.fusion import FUSION_OUTPUTS
-from dashvo.options import FuseMode, RunOptions, Speedometry
+from dashvo.options import FuseMode, ImuMode, RunOptions, Speedometry
 from dashvo.results import GpsCheck, RunEvaluation, RunResult, SpeedCurve, SpeedReport
 from dashvo.runner import PipelineResult, run_pipeline
 from dashvo.speed.config import SpeedMethod
 from dashvo.speed.road_scale import RoadPlaneScale
 from dashvo.speed.stage import FrameSpeedSource
+from dashvo.telemetry.imu_prior import RotationPrior
 
 # the top-level entries a run may write into its output folder
 RUN_OUTPUTS = ("trajectory.tum", "trajectory.kitti", "trajectory.csv", "trajectory.png",
@@ -90,9 +91,10 @@ def _run(input: str | os.PathLike, o: RunOptions, cfg: Config,
     from dashvo.report.views import finish_views, make_observers, write_page
 
     observers = make_observers(stage is not None, o.rerun, o.rerun_spawn)
+    prior, imu_warnings = _rotation_prior(input, o)
     pipe = run_pipeline(input, cfg, o.camera, o.fov, o.fps, speed_factory=factory,
-                        progress=o.progress, observers=observers)
-    result = RunResult(pipe, list(pipe.warnings), out=final)
+                        progress=o.progress, observers=observers, rotation_prior=prior)
+    result = RunResult(pipe, imu_warnings + list(pipe.warnings), out=final)
     files: dict[str, Path] = {}
     result.speed = _speed_report(pipe)
     if result.speed is not None and stage is not None:
@@ -124,6 +126,20 @@ def _run(input: str | os.PathLike, o: RunOptions, cfg: Config,
     if rerun is not None:
         result.files["rerun"] = rerun
     return result
+
+
+def _rotation_prior(input: str | os.PathLike, o: RunOptions
+                    ) -> tuple[RotationPrior | None, list[str]]:
+    """`imu = auto`: the input's gyro prior, or None and a warning when it has no gyro
+    (an image folder, a video without GPMF or without GYRO)."""
+    if o.imu != ImuMode.AUTO:
+        return None, []
+    from dashvo.telemetry.imu_prior import load_rotation_prior
+
+    try:
+        return load_rotation_prior(input), []
+    except DashvoError as exc:
+        return None, [f"--imu auto: no gyro to use ({exc}); the VO alone"]
 
 
 def _speed_report(pipe: PipelineResult) -> SpeedReport | None:

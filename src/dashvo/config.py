@@ -103,6 +103,57 @@ class MotionConfig:
     threaded: bool = True  # estimate on a worker thread while the next window is tracked
 
 
+class PriorUse(StrEnum):
+    """How a window uses the gyro's rotation (`--imu auto`). ORIENTATION: the trajectory
+    turns by the gyro's rotation, the window's own geometry (translation direction, road
+    lengths) stays the essential matrix's; PRIOR: the gyro's rotation, and the translation
+    direction solved for it; FUSED: the essential matrix's rotation and the gyro's averaged
+    when they agree (inverse variances), the gyro's when they do not, the translation
+    direction solved for it. ORIENTATION is the default: on max-heromode.mp4 solving the
+    translation for the gyro's rotation made the GPS RMS and the speed correlation worse
+    (README, "How well it works")."""
+
+    ORIENTATION = "orientation"
+    PRIOR = "prior"
+    FUSED = "fused"
+
+
+@dataclass
+class ImuConfig:
+    """The gyro prior of `--imu auto` (dashvo.telemetry.imu_prior, dashvo.motion.prior_motion)."""
+
+    use: PriorUse = PriorUse.ORIENTATION
+    # the essential matrix's and the gyro's rotation over a window, one standard deviation
+    # (deg), for FUSED; they agree when within `fusion_gate` combined deviations
+    vo_sigma_deg: float = 0.1
+    gyro_sigma_deg: float = 0.02
+    fusion_gate: float = 3.0
+    # Checks against the VO's own windows, each time the VO's summed window rotation passes
+    # check_rotation_deg, then twice that, four times...: the axis mapping must explain the
+    # VO's rotations (cosine of the stacked rotation vectors at least min_mapping_cos, else
+    # another signed permutation that does, else the prior is dropped); the time offset is
+    # the peak of the correlation r of rotation magnitudes within +-offset_search_s, taken
+    # when it reaches min_offset_corr and cuts the unexplained share 1 - r^2 of the offset
+    # in force by min_offset_gain (on max-heromode.mp4 the top is flat over +-0.1 s)
+    check_rotation_deg: float = 5.0
+    min_check_windows: int = 10
+    min_mapping_cos: float = 0.5
+    offset_search_s: float = 0.5
+    offset_step_s: float = 0.005
+    min_offset_corr: float = 0.8
+    min_offset_gain: float = 0.5
+    # Gyro bias on the fly: per axis, VO - gyro window rotation = k * gyro + c * dt by least
+    # squares over the windows whose rotations agree within bias_gate_deg (k takes the VO's
+    # own scale error), c shrunk towards 0 by a prior of bias_sigma_deg_s, windows weighed
+    # exp(-age / bias_memory_s). The bias -c is taken out of the gyro only where it stands
+    # out of its own uncertainty (the residuals' scatter) by bias_significance deviations.
+    bias: bool = True
+    bias_sigma_deg_s: float = 0.1
+    bias_gate_deg: float = 1.0
+    bias_memory_s: float = 60.0
+    bias_significance: float = 3.0
+
+
 @dataclass
 class Config:
     """The whole pipeline's configuration."""
@@ -112,6 +163,7 @@ class Config:
     track: TrackConfig = field(default_factory=TrackConfig)
     motion: MotionConfig = field(default_factory=MotionConfig)
     speed: SpeedConfig = field(default_factory=SpeedConfig)
+    imu: ImuConfig = field(default_factory=ImuConfig)
 
     # C901 (complexity) accepted: a flat list of independent checks
     def validate(self) -> Config:  # noqa: C901
@@ -150,6 +202,7 @@ class Config:
             raise ConfigError(f"motion.selection: heuristic or cheirality, not {m.selection!r}")
         if self.input.process_width < 64:
             raise ConfigError("input.process_width must be at least 64 px")
+        self.imu.use = one_of("imu.use", self.imu.use, PriorUse)
         self.speed.validate()
         return self
 

@@ -49,6 +49,17 @@ class FuseMode(str, Enum):
         return self.value
 
 
+class ImuMode(str, Enum):
+    """Whether the motion windows use the video's gyro (`--imu`): AUTO when the video has a
+    GoPro GYRO stream (without one: a warning and the VO alone), OFF never."""
+
+    AUTO = "auto"
+    OFF = "off"
+
+    def __str__(self) -> str:
+        return self.value
+
+
 GPS_AUTO = "auto"  # `gps`: the video's own GoPro GPS
 
 
@@ -66,7 +77,9 @@ class RunOptions:
     progress(done, total) is called after every frame; rerun: a Rerun recording (.rrd) of
     every frame, its features, the poses and the speed, rerun_spawn the same in a live
     viewer (both need dashvo[viewer]); fuse: "gps" fuses the VO with `gps` (the video's
-    own when `gps` is not given) into trajectory_fused.* (dashvo.fusion).
+    own when `gps` is not given) into trajectory_fused.* (dashvo.fusion); imu: "auto" takes
+    each motion window's rotation from the video's gyro (`config.imu`; without a gyro a
+    warning and the VO alone).
 
     Frozen: one RunOptions can serve any number of runs.
     """
@@ -88,6 +101,7 @@ class RunOptions:
     rerun: str | os.PathLike | None = None
     rerun_spawn: bool = False
     fuse: FuseMode | str = FuseMode.NONE
+    imu: ImuMode | str = ImuMode.OFF
 
     def __post_init__(self) -> None:
         for name, rng in OPTION_RANGES.items():
@@ -103,6 +117,10 @@ class RunOptions:
             object.__setattr__(self, "fuse", FuseMode(self.fuse))
         except ValueError:
             raise ConfigError(f"fuse must be one of none, gps, not {self.fuse!r}") from None
+        try:
+            object.__setattr__(self, "imu", ImuMode(self.imu))
+        except ValueError:
+            raise ConfigError(f"imu must be one of auto, off, not {self.imu!r}") from None
         if self.fuse == FuseMode.GPS and not self.gps:
             object.__setattr__(self, "gps", GPS_AUTO)
         for name, value in (("ground_truth", self.ground_truth), ("gps", self.gps)):

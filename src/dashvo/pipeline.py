@@ -24,7 +24,8 @@ from dashvo.camera.model import CameraModel
 from dashvo.config import Config
 from dashvo.features.track import FeatureTracker, TrackStats
 from dashvo.input.frames import Frame
-from dashvo.motion.essential import MotionEstimate, MotionStatus, estimate_motion
+from dashvo.motion.essential import MotionEstimate, MotionStatus
+from dashvo.motion.prior_motion import GyroPriorSession, estimate_with_prior
 from dashvo.trajectory.integrate import FrameState, PoseIntegrator, PoseRecord
 
 if TYPE_CHECKING:
@@ -33,19 +34,22 @@ if TYPE_CHECKING:
     from dashvo.speed.window import RoadCorrespondences, WindowPrior, WindowScale
 
 
-def _timed_estimate(*args) -> tuple[MotionEstimate, float]:
+def _timed_estimate(p0: np.ndarray, p1: np.ndarray, K: np.ndarray, cfg: Config,
+                    R_prior: np.ndarray | None) -> tuple[MotionEstimate, float]:
+    """A window's motion, with the gyro's rotation R_prior (3, 3) when there is one."""
     t = time.perf_counter()
-    return estimate_motion(*args), time.perf_counter() - t
+    return estimate_with_prior(p0, p1, K, cfg.motion, R_prior, cfg.imu), time.perf_counter() - t
 
 
-def _timed_window(p0: np.ndarray, p1: np.ndarray, K: np.ndarray, cfg, scale: RoadPlaneScale,
+def _timed_window(p0: np.ndarray, p1: np.ndarray, K: np.ndarray, cfg: Config,
+                  R_prior: np.ndarray | None, scale: RoadPlaneScale,
                   road: RoadCorrespondences, prior: WindowPrior, t0: float, t1: float
                   ) -> tuple[tuple[MotionEstimate, WindowScale], float]:
     """A window's motion, then its length from the road plane (one job on the worker)."""
     t = time.perf_counter()
-    m = estimate_motion(p0, p1, K, cfg)
-    w = scale.measure(m.R, m.direction, m.moved, m.status is MotionStatus.STILL, road, p0, p1,
-                      prior, t0, t1)
+    m = estimate_with_prior(p0, p1, K, cfg.motion, R_prior, cfg.imu)
+    w = scale.measure(m.geometry_rotation, m.direction, m.moved,
+                      m.status is MotionStatus.STILL, road, p0, p1, prior, t0, t1)
     return (m, w), time.perf_counter() - t
 
 
@@ -111,7 +115,8 @@ class VisualOdometry:
 
     def __init__(self, camera: CameraModel, config: Config,
                  speed: FrameSpeedSource | None = None,
-                 fps: float | None = None, scale: RoadPlaneScale | None = None):
+                 fps: float | None = None, scale: RoadPlaneScale | None = None,
+                 imu: GyroPriorSession | None = None):
         if speed is not None and scale is not None:
             raise ValueError("give a per-frame speed source or a window scale, not both")
         self.camera = camera
@@ -119,6 +124,7 @@ class VisualOdometry:
         self.interval = config.motion_interval(fps)
         self.speed = speed
         self.scale = scale
+        self.imu = imu  # the gyro prior of `--imu auto`, None without
         self.tracker = FeatureTracker(camera.width, camera.height, config.detect, config.track)
         self.integrator = PoseIntegrator()
         self.times = StageTimes()
@@ -203,23 +209,24 @@ class VisualOdometry:
         records, self._window_records = self._window_records, []
         t0 = self._window_start if self._window_start is not None else rec.time
         self._window_start = rec.time
-        self._resolve()  # windows are applied in order
+        self._resolve()  # windows are applied in order (the gyro prior learns from each)
+        R_prior = self.imu.rotation_for(t0, rec.time) if self.imu is not None else None
         prior = None
         work: Callable[[], tuple[Any, float]]
         if self.scale is not None and road is not None:
             prior = self.scale.prior(self.integrator.pose[:3, :3])
-            work = partial(_timed_window, p0, p1, self.camera.K, self.cfg.motion, self.scale,
+            work = partial(_timed_window, p0, p1, self.camera.K, self.cfg, R_prior, self.scale,
                            road, prior, t0, rec.time)
         else:
-            work = partial(_timed_estimate, p0, p1, self.camera.K, self.cfg.motion)
+            work = partial(_timed_estimate, p0, p1, self.camera.K, self.cfg, R_prior)
         job = self._executor.submit(work) if self._executor is not None else work()
-        self._pending_motion = (job, rec, distance, prior, records)
+        self._pending_motion = (job, rec, distance, prior, records, t0)
 
     def _resolve(self) -> MotionEstimate | None:
         """Apply the motion of the last closed window to the trajectory."""
         if self._pending_motion is None:
             return None
-        job, rec, distance, prior, records = self._pending_motion
+        job, rec, distance, prior, records, t0 = self._pending_motion
         self._pending_motion = None
         tm = time.perf_counter()
         m, seconds = job.result() if isinstance(job, Future) else job
@@ -233,6 +240,8 @@ class VisualOdometry:
             for r in records:
                 r.speed = v
             distance = v * window.duration
+        if self.imu is not None:
+            self.imu.observe(t0, rec.time, m)
         status = m.status.value
         self.motion_counts[status] = self.motion_counts.get(status, 0) + 1
         rec.inlier_ratio = m.inlier_ratio

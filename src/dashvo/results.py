@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from dashvo.evaluation.result import EvaluationResult
+from dashvo.motion.prior_motion import ImuPriorReport
 from dashvo.runner import PipelineResult, summary_dict
 from dashvo.speed.reference import speed_summary
 from dashvo.speed.sample import SpeedSample
@@ -160,6 +161,12 @@ class RunResult:
     @property
     def unit(self) -> str:
         return self.pipeline.unit
+
+    @property
+    def imu(self) -> ImuPriorReport | None:
+        """The gyro prior of `imu = "auto"` (mapping, offset, bias, windows by rotation
+        source); None when the run had none."""
+        return self.pipeline.imu
 
     def summary(self) -> dict[str, Any]:
         """The content of summary.json (without its `outputs`, which only writing knows)."""

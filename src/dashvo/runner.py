@@ -19,10 +19,12 @@ from dashvo.config import Config, config_to_dict
 from dashvo.errors import TrackingError
 from dashvo.input.frames import FrameSource
 from dashvo.input.sources import open_source
+from dashvo.motion.prior_motion import GyroPriorSession, ImuPriorReport
 from dashvo.pipeline import FrameObserver, Gap, VisualOdometry
 from dashvo.speed.road_scale import RoadPlaneScale
 from dashvo.speed.sample import SpeedSample
 from dashvo.speed.stage import FrameSpeedSource, SpeedStage
+from dashvo.telemetry.imu_prior import RotationPrior
 from dashvo.trajectory.integrate import PoseRecord
 
 
@@ -45,6 +47,7 @@ class PipelineResult:
     speed_samples: list[SpeedSample] | None = None  # final samples of the speed stage
     pitch_from_motion_deg: float | None = None
     unit: str = "unit-free"  # "m" when metric speedometry ran
+    imu: ImuPriorReport | None = None  # the gyro prior (`--imu auto`) when there was one
 
     @property
     def positions(self) -> np.ndarray:
@@ -82,9 +85,12 @@ def run_pipeline(input_path: str | os.PathLike, config: Config,
                  speed_factory: Callable[[CameraModel], FrameSpeedSource | RoadPlaneScale]
                  | None = None,
                  progress: Callable[[int, int | None], None] | None = None,
-                 observers: Sequence[FrameObserver] = ()) -> PipelineResult:
+                 observers: Sequence[FrameObserver] = (),
+                 rotation_prior: RotationPrior | None = None) -> PipelineResult:
     """Run the VO pipeline over a whole input, streaming its frames; each of `observers`
-    sees every frame after the pipeline has processed it (a viewer, the report's frames)."""
+    sees every frame after the pipeline has processed it (a viewer, the report's frames).
+    With `rotation_prior` (the input's gyro) each motion window uses its rotation
+    (`config.imu`, dashvo.motion.prior_motion)."""
     source = open_source(os.fspath(input_path), config.input.process_width, fps,
                          realtime=config.input.realtime)
     camera = resolve_camera(source, camera_file, fov_deg)
@@ -96,7 +102,8 @@ def run_pipeline(input_path: str | os.PathLike, config: Config,
         scale = stage
     elif stage is not None:
         speed = stage
-    vo = VisualOdometry(cam, config, speed, source.fps, scale=scale)
+    imu = GyroPriorSession(rotation_prior, config.imu) if rotation_prior is not None else None
+    vo = VisualOdometry(cam, config, speed, source.fps, scale=scale, imu=imu)
     total = source.frame_count
     limit = config.input.max_frames or None
     if limit and total:
@@ -131,9 +138,13 @@ def run_pipeline(input_path: str | os.PathLike, config: Config,
                "motion_wait": t.motion_wait, "speed": t.speed}
     warnings = _warnings(source, camera, vo, stage)
     unit = "m" if stage is not None and stage.metric else "unit-free"
+    report = None
+    if imu is not None:
+        warnings.extend(imu.warnings)
+        report = imu.report(config.imu.use)
     return PipelineResult(source, cam, config, records, vo.gaps, dict(vo.motion_counts), stage_s,
                      wall, vo.max_live, vo.interval, warnings, stage, vo.speed_samples,
-                     vo.pitch_from_motion_deg, unit)
+                     vo.pitch_from_motion_deg, unit, report)
 
 
 def _warnings(source: FrameSource, camera: CameraModel, vo: VisualOdometry,
@@ -180,4 +191,4 @@ def summary_dict(result: PipelineResult) -> dict:
         ],
         "warnings": result.warnings,
         "config": config_to_dict(result.config),
-    }
+    } | ({"imu": result.imu.to_dict()} if result.imu is not None else {})

@@ -150,6 +150,20 @@ CONFIG_RANGES: dict[str, Range] = {
     "speed.max_speed": Range(0, 1e4, lo_open=True),
     "speed.max_rise": Range(0, 1000),
     "speed.seed": Range(0, 2**32 - 1, **_I),
+    "imu.vo_sigma_deg": Range(0, 90, lo_open=True),
+    "imu.gyro_sigma_deg": Range(0, 90, lo_open=True),
+    "imu.fusion_gate": Range(0, 1000, lo_open=True),
+    "imu.check_rotation_deg": Range(0, 1e6, lo_open=True),
+    "imu.min_check_windows": Range(3, 1e6, **_I),
+    "imu.min_mapping_cos": Range(-1, 1),
+    "imu.offset_search_s": Range(0, 10),
+    "imu.offset_step_s": Range(0, 1, lo_open=True),
+    "imu.min_offset_corr": Range(-1, 1),
+    "imu.min_offset_gain": Range(0, 1),
+    "imu.bias_sigma_deg_s": Range(0, 100),
+    "imu.bias_gate_deg": Range(0, 180, lo_open=True),
+    "imu.bias_memory_s": Range(0, 1e9, lo_open=True),
+    "imu.bias_significance": Range(0, 1000),
 }
 # The MOSSE bank holds max_features filters of patch_size^2 complex values, several times over.
 MAX_FILTER_ELEMENTS = 2**24

@@ -16,7 +16,7 @@ from enum import Enum
 from pathlib import Path
 
 from dashvo.errors import DashvoError
-from dashvo.options import FuseMode, RunOptions, Speedometry
+from dashvo.options import FuseMode, ImuMode, RunOptions, Speedometry
 
 Progress = Callable[[int, "int | None"], None]  # (frames done, frames in all or None)
 
@@ -36,6 +36,7 @@ class RunFlags:
     speedometry: Speedometry = Speedometry.AUTO
     gps: str | None = None  # "auto" or a GPS file
     fuse: FuseMode = FuseMode.NONE  # GPS: fuse each run with its GPS (`gps`, default auto)
+    imu: ImuMode = ImuMode.OFF  # AUTO: each run's motion windows use its video's gyro
 
     def to_options(self, progress: Progress | None = None, overwrite: bool = True
                    ) -> RunOptions:
@@ -44,7 +45,7 @@ class RunFlags:
             camera=self.camera, fov=self.fov, fps=self.fps, config=self.config,
             preset=self.preset, max_frames=self.max_frames, camera_height=self.camera_height,
             camera_pitch=self.camera_pitch, speedometry=self.speedometry, gps=self.gps,
-            fuse=self.fuse, overwrite=overwrite, progress=progress)
+            fuse=self.fuse, imu=self.imu, overwrite=overwrite, progress=progress)
 
 
 @dataclass(frozen=True)

@@ -52,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
     from dashvo.batch.results import CSV_NAME, RunStatus
     from dashvo.errors import InputError
     from dashvo.input.frames import cpu_cores
-    from dashvo.options import FuseMode, Speedometry
+    from dashvo.options import FuseMode, ImuMode, Speedometry
 
     if args.ray not in (None, "local", "auto") and Path(args.ray).exists():
         raise InputError(f"--ray {args.ray}: that is a file, not a Ray address; write the "
@@ -67,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
                      preset=args.preset, max_frames=args.max_frames,
                      camera_height=args.camera_height, camera_pitch=args.camera_pitch,
                      speedometry=Speedometry(args.speedometry), gps=args.gps,
-                     fuse=FuseMode(args.fuse))
+                     fuse=FuseMode(args.fuse), imu=ImuMode(args.imu))
     workers = args.workers or cpu_cores()
     if args.ray is not None:
         from dashvo.batch.ray_pool import RayPool

@@ -50,6 +50,7 @@ def run(args: argparse.Namespace) -> int:
         camera=args.camera, fov=args.fov, fps=args.fps, config=args.config, preset=args.preset,
         max_frames=args.max_frames, camera_height=args.camera_height,
         camera_pitch=args.camera_pitch, speedometry=args.speedometry, gps=args.gps, fuse=args.fuse,
+        imu=args.imu,
         ground_truth=args.ground_truth, overwrite=args.overwrite, realtime=args.realtime,
         progress=update, rerun=args.rerun, rerun_spawn=args.rerun_spawn)
     try:

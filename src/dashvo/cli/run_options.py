@@ -5,13 +5,14 @@ from __future__ import annotations
 
 import argparse
 
-from dashvo.options import OPTION_RANGES, FuseMode, Speedometry
+from dashvo.options import OPTION_RANGES, FuseMode, ImuMode, Speedometry
 from dashvo.validate import flag_of
 
 
 def add_run_options(p: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
     """--camera, --fov, --fps, --config, --preset, --max-frames, --camera-height,
-    --camera-pitch, --speedometry, --gps and --fuse (the fields of RunOptions they fill)."""
+    --camera-pitch, --speedometry, --gps, --fuse and --imu (the fields of RunOptions they
+    fill)."""
     p.add_argument("--camera", metavar="FILE",
                    help="camera file: OpenCV YAML/JSON, ROS camera_info YAML or KITTI calib.txt")
     p.add_argument("--fov", type=flag_of(OPTION_RANGES["fov"]), metavar="DEG",
@@ -38,3 +39,7 @@ def add_run_options(p: argparse.ArgumentParser | argparse._ArgumentGroup) -> Non
     p.add_argument("--fuse", choices=[m.value for m in FuseMode], default="none",
                    help="gps: fuse the VO with the GPS of --gps (default auto) into "
                         "trajectory_fused.* (metric, georeferenced)")
+    p.add_argument("--imu", choices=[m.value for m in ImuMode], default="off",
+                   help="auto: each motion window's rotation from the video's gyro (GoPro GYRO; "
+                        "the time offset, axis mapping and bias found from the footage); "
+                        "without a gyro, a warning and the VO alone")

@@ -31,10 +31,11 @@ class MotionStatus(StrEnum):
     FEW = "few"  # too few points
     FAILED = "failed"  # no essential matrix
     REJECTED = "rejected"  # implausible rotation
+    ROTATION = "rotation"  # a known rotation (gyro prior) with too little parallax left
 
     @property
     def moved(self) -> bool:
-        return self in (MotionStatus.OK, MotionStatus.SIDEWAYS)
+        return self in (MotionStatus.OK, MotionStatus.SIDEWAYS, MotionStatus.ROTATION)
 
     @property
     def lost(self) -> bool:
@@ -42,12 +43,24 @@ class MotionStatus(StrEnum):
         return self in (MotionStatus.FEW, MotionStatus.FAILED, MotionStatus.REJECTED)
 
 
+class RotationSource(StrEnum):
+    """Where a window's rotation came from: the essential matrix (VO), the gyro prior
+    (PRIOR), or both averaged (FUSED; dashvo.motion.prior_motion)."""
+
+    VO = "vo"
+    PRIOR = "prior"
+    FUSED = "fused"
+
+
 @dataclass
 class MotionEstimate:
     """Camera motion from view 0 to view 1: rotation R (3, 3) (view 1 -> view 0 frame) and unit
     direction `direction` (3,) of the camera centre's move in view 0's frame (zero when held).
 
-    status: see MotionStatus.
+    status: see MotionStatus; source: where R came from; vo_rotation (3, 3): the essential
+    matrix's own rotation when a prior was used (None when there was none); solved_with
+    (3, 3): the rotation `direction` belongs to when it is not R (the essential matrix's,
+    when the prior only turns the trajectory: `imu.use = "orientation"`).
     """
 
     R: np.ndarray
@@ -55,6 +68,14 @@ class MotionEstimate:
     status: MotionStatus
     n_points: int = 0
     inlier_ratio: float | None = None
+    source: RotationSource = RotationSource.VO
+    vo_rotation: np.ndarray | None = None
+    solved_with: np.ndarray | None = None
+
+    @property
+    def geometry_rotation(self) -> np.ndarray:
+        """The rotation (3, 3) that goes with `direction` in the window's own geometry."""
+        return self.R if self.solved_with is None else self.solved_with
 
     @property
     def moved(self) -> bool:
@@ -98,6 +119,18 @@ def spread_mask(pts: np.ndarray, per_bucket: int) -> np.ndarray:
     keep = np.zeros(n, bool)
     keep[order[rank < per_bucket]] = True
     return keep
+
+
+def spread_points(p0: np.ndarray, p1: np.ndarray, cfg: MotionConfig
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """The correspondences (M, 2) the robust fit sees: with `spread = "bucket"` at most
+    `bucket_max` per bucket (a dense cluster must not outvote the scene, MotionConfig), all
+    of them otherwise or when too few would be left."""
+    if cfg.spread == "bucket":
+        keep = spread_mask(p0, cfg.bucket_max)
+        if keep.sum() >= max(cfg.min_features, 5):
+            return p0[keep], p1[keep]
+    return p0, p1
 
 
 def _essential(p0: np.ndarray, p1: np.ndarray, K: np.ndarray, cfg: MotionConfig
@@ -153,10 +186,7 @@ def estimate_motion(pts0: np.ndarray, pts1: np.ndarray, K: np.ndarray, cfg: Moti
     p1 = np.ascontiguousarray(pts1, dtype=np.float64).reshape(-1, 2)
     if np.median(np.linalg.norm(p1 - p0, axis=1)) < cfg.min_parallax:
         return hold(MotionStatus.STILL, n)
-    if cfg.spread == "bucket":  # a dense cluster must not outvote the scene (MotionConfig)
-        keep = spread_mask(p0, cfg.bucket_max)
-        if keep.sum() >= max(cfg.min_features, 5):
-            p0, p1 = p0[keep], p1[keep]
+    p0, p1 = spread_points(p0, p1, cfg)
     found = _essential(p0, p1, K, cfg)
     if found is None:
         return hold(MotionStatus.FAILED, n)
