@@ -236,8 +236,13 @@ def load_rotation_prior(path: str | os.PathLike) -> RotationPrior:
     """The gyro prior of a GoPro video (or raw GPMF): GYRO, with CORI and IORI when the
     footage is stabilised. Raises DashvoError (InputError, FormatError) when the file has
     no GPMF or no GYRO."""
+    from pathlib import Path
+
     from dashvo.telemetry.source import read_telemetry
 
+    if not Path(path).is_file():
+        raise InputError(f"{path} is not a video file (an image folder, a sequence or a "
+                         "stream has no GPMF)")
     tel = read_telemetry(path, keys={"GYRO", "CORI", "IORI"})
     gyro = read_gyro(tel)
     image = read_image_orientation(tel)
