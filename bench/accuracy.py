@@ -18,6 +18,7 @@ Runs per drive:
 - GoPro `gopro/max-heromode.mp4`: `--gps auto --fov 90` (path against its GPS5 track) and
   `--speedometry on --gps auto` (visual speed against GPS speed; 70 deg guessed camera), the
   two commands of the README.
+  `gopro_imu` is the same two runs with `--imu auto` (the gyro turns the trajectory).
 - dashcam `dashcam/solidWhiteRight.mp4`: no ground truth; the median metric speed at the
   assumed camera height DASHCAM_HEIGHT_M, beside the speed the lane dashes pass at
   (`dashvo.evaluation.lane_dashes`, the US federal 40 ft period: an independent reference
@@ -159,6 +160,7 @@ class Drive:
     path: str
     kind: str
     speed_ref: str = "poses"
+    args: tuple[str, ...] = ()  # more `dashvo run` arguments for every dashvo run of it
 
 
 DRIVES = (
@@ -166,6 +168,7 @@ DRIVES = (
     Drive("seq00_200", "kitti/seq00_200", "kitti"),
     Drive("raw_0005", "kitti/raw_0005", "kitti", speed_ref="oxts"),
     Drive("gopro", "gopro/max-heromode.mp4", "gopro"),
+    Drive("gopro_imu", "gopro/max-heromode.mp4", "gopro", args=("--imu", "auto")),
     Drive("dashcam", "dashcam/solidWhiteRight.mp4", "dashcam"),
 )
 
@@ -208,6 +211,9 @@ COLUMNS = (
     Column("gps_rms_m", "GPS_m", "{:.3f}",
            f"GoPro (--gps auto --fov {GOPRO_FOV_DEG:g}): path RMS vs GPS5 after 2D "
            "similarity (m)"),
+    Column("imu_heading_rms_deg", "IMUyaw", "{:.2f}",
+           "GoPro path run: heading RMS against the camera's own orientation CORI x IORI "
+           "(deg; with --imu auto partly circular: CORI is GoPro's fusion of the same gyro)"),
     Column("gps_speed_corr", "GPS_r", "{:.2f}",
            "GoPro (--speedometry on --gps auto, 70 deg guess): Pearson r, visual vs GPS speed"),
     Column("median_speed_mps", "v_med", "{:.1f}",
@@ -225,7 +231,7 @@ VARIANT_COLUMNS = {
     ("kitti", "unit-free"): ("ate_pct", "heading_change_err_deg", "heading_max_err_deg"),
     ("kitti", "metric"): ("path_err_pct", "t_err_pct", "r_err_deg_100m", "ate_se3_m",
                           "speed_med_rel_err_pct", "speed_corr"),
-    ("gopro", "path"): ("gps_rms_m",),
+    ("gopro", "path"): ("gps_rms_m", "imu_heading_rms_deg"),
     ("gopro", "speed"): ("gps_speed_corr",),
     ("dashcam", "metric"): ("median_speed_mps", "lane_dash_mps", "lane_dash_err_pct"),
     ("kitti", "peer"): ("ate_pct", "heading_change_err_deg", "heading_max_err_deg"),
@@ -408,6 +414,8 @@ def _dashvo_metrics(task: Task, out: Path, s: Settings, o: Outcome) -> None:
         m["gps"] = gps
         m["rotation_check"] = summary.get("rotation_check")
         if task.variant == "path":
+            rms = (m["rotation_check"] or {}).get("heading_error_rms_deg")
+            m["imu_heading_rms_deg"] = math.nan if rms is None else float(rms)
             m["gps_rms_m"] = _gps_rms(s.data / d.path, est)
             _cross_check(o, "GPS RMS (m)", m["gps_rms_m"], gps.get("rms_m"), tol=1e-3)
         else:
@@ -461,7 +469,7 @@ def execute(task: Task, s: Settings) -> Outcome:
         if task.method == "dashvo":
             out = folder / "out"
             cmd = [sys.executable, "-m", "dashvo.cli.main", "run", str(inp), "--out", str(out),
-                   "--quiet", *VARIANTS[d.kind][task.variant],
+                   "--quiet", *VARIANTS[d.kind][task.variant], *d.args,
                    *config_for_seed(task.seed, s, folder), *s.extra_args]
         else:
             out = folder / "peer.tum"
