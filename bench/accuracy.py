@@ -499,7 +499,7 @@ def make_tasks(drives: Sequence[Drive], seeds: Sequence[int | None], peer: bool)
     for d in order:
         for seed in seeds:
             tasks += [Task(d, "dashvo", v, seed) for v in VARIANTS[d.kind]]
-        if peer and d.kind in PEER_ARGS:
+        if peer and d.kind in PEER_ARGS and not d.args:  # the peer has no --imu
             tasks.append(Task(d, "peer", "peer"))
     return tasks
 
