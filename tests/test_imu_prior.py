@@ -185,3 +185,17 @@ def test_no_prior_is_the_vo_alone_and_still_holds():
     assert np.array_equal(m.R, vo.R) and m.source == RotationSource.VO
     still = estimate_with_prior(p0, p0 + 0.01, K, MotionConfig(), R, ImuConfig())
     assert still.status == "still"
+
+
+@pytest.mark.parametrize("use", list(PriorUse))
+def test_a_window_the_vo_loses_turns_by_the_prior_and_stays_lost(use):
+    """Too few features (a dark frame, a lens covered): the status stays lost (a tracking
+    gap), the position holds, the rotation is the gyro's."""
+    R = rotvec_to_rot(np.radians([0.2, 3.0, -0.1]))
+    p0, p1 = two_views(R, np.array([0.0, 0.0, 1.0]))
+    m = estimate_with_prior(p0[:4], p1[:4], K, MotionConfig(), R, ImuConfig(use=use))
+    assert m.status == MotionStatus.FEW and m.status.lost and not m.moved
+    assert m.source == RotationSource.PRIOR and rotation_angle_deg(m.R.T @ R) < 1e-12
+    assert not np.any(m.direction)
+    without = estimate_with_prior(p0[:4], p1[:4], K, MotionConfig(), None, ImuConfig(use=use))
+    assert without.status == MotionStatus.FEW and np.array_equal(without.R, np.eye(3))

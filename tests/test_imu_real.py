@@ -94,3 +94,36 @@ def test_cli_without_gyro_exits_0_with_a_warning(data_dir, tmp_path, capsys):
                str(tmp_path / "o"), "-q", "--max-frames", "20", "--imu", "auto"])
     assert rc == 0
     assert "warning: --imu auto: no gyro" in capsys.readouterr().err
+
+
+def test_the_gyro_turns_the_camera_through_frames_the_vo_loses(data_dir, monkeypatch):
+    """A second of black frames (120-149) in the MAX walk: the VO loses every window there
+    and holds its pose; with the gyro the camera keeps turning. Measured: heading RMS against
+    CORI x IORI 1.49 deg VO only, 0.53 deg when lost windows held the gyro's rotation too,
+    0.025 deg now (the same as without the blackout)."""
+    import dashvo.runner as runner
+    from dashvo.input.frames import Frame
+
+    open_source = runner.open_source
+
+    class Blackout:
+        def __init__(self, source):
+            self.source = source
+
+        def __getattr__(self, name):
+            return getattr(self.source, name)
+
+        def __iter__(self):
+            for f in self.source:
+                dark = 120 <= f.index < 150
+                yield Frame(f.index, f.time, np.zeros_like(f.image)) if dark else f
+
+    monkeypatch.setattr(runner, "open_source", lambda *a, **k: Blackout(open_source(*a, **k)))
+    runs = {imu: dashvo.run(data_dir / MAX, options=RunOptions(gps="auto", fov=90, imu=imu))
+            for imu in ("off", "auto")}
+    lost = runs["off"].summary()["motion_estimates"].get("few", 0)
+    assert lost >= 5 and runs["auto"].summary()["motion_estimates"].get("few", 0) == lost
+    h_off = runs["off"].rotation_check["heading_error_rms_deg"]
+    h_on = runs["auto"].rotation_check["heading_error_rms_deg"]
+    assert h_off > 1.0 and h_on < 0.1, (h_off, h_on)
+    assert runs["auto"].rotation_check["heading_error_max_deg"] < 0.5

@@ -25,7 +25,7 @@ from dashvo.config import Config
 from dashvo.features.track import FeatureTracker, TrackStats
 from dashvo.input.frames import Frame
 from dashvo.motion.essential import MotionEstimate, MotionStatus
-from dashvo.motion.prior_motion import GyroPriorSession, estimate_with_prior
+from dashvo.motion.prior_motion import GyroPriorSession, estimate_with_prior, turned_while_lost
 from dashvo.trajectory.integrate import FrameState, PoseIntegrator, PoseRecord
 
 if TYPE_CHECKING:
@@ -251,7 +251,10 @@ class VisualOdometry:
             if m.status is MotionStatus.OK:
                 self._pitch_from_motion(m.direction)
         else:
-            self.integrator.hold(rec.frame)
+            if turned_while_lost(m):
+                self.integrator.add_motion(m.R, m.direction, 0.0, rec.frame)
+            else:
+                self.integrator.hold(rec.frame)
             if m.status.lost:
                 rec.state = FrameState.LOST
                 if self._lost_since is None:

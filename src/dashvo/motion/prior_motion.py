@@ -36,16 +36,23 @@ def estimate_with_prior(pts0: np.ndarray, pts1: np.ndarray, K: np.ndarray, cfg: 
     """Motion between views from (N, 2) undistorted pixel positions, with the window's prior
     rotation R_prior (3, 3) (view 1 -> view 0, None: the VO alone, `estimate_motion`).
 
-    Too few points or too little parallax hold the pose as without a prior. Otherwise the
+    Too little parallax holds the pose as without a prior; a window the VO lost (too few
+    points, no essential matrix, an implausible one) keeps its status and takes the prior's
+    rotation without a translation (`turned_while_lost`). Otherwise the
     rotation is the prior's (PRIOR), or with `icfg.use` FUSED the weighted mean of the VO's
     and the prior's when they agree (`fuse_rotation`); the translation direction is solved
     for it; the rotation alone when no parallax is left once it is taken out (ROTATION).
     """
     vo = estimate_motion(pts0, pts1, K, cfg)
-    if R_prior is None or vo.status in (MotionStatus.FEW, MotionStatus.STILL):
+    if R_prior is None or vo.status is MotionStatus.STILL:
+        return vo
+    R, source = np.asarray(R_prior, dtype=np.float64), RotationSource.PRIOR
+    if vo.status.lost:
+        # the image told nothing (too few features, no essential matrix, an implausible
+        # one): the gyro still knows how the camera turned; the position holds
+        vo.R, vo.direction, vo.source = R.copy(), np.zeros(3), source
         return vo
     vo_R = vo.R if vo.moved else None
-    R, source = np.asarray(R_prior, dtype=np.float64), RotationSource.PRIOR
     if icfg.use == PriorUse.ORIENTATION:
         if vo_R is None:
             return vo
@@ -64,8 +71,10 @@ def estimate_with_prior(pts0: np.ndarray, pts1: np.ndarray, K: np.ndarray, cfg: 
     fit = translation_given_rotation(p0, p1, K, R, hypotheses=cfg.lmeds_hypotheses,
                                      cheirality=cfg.selection == "cheirality"
                                      or cfg.allow_reverse)
-    if fit is None:
-        return _with(hold(MotionStatus.FAILED, n), source, vo_R)
+    if fit is None:  # no direction for the rotation: it turned, the position holds
+        lost = _with(hold(MotionStatus.FAILED, n), source, vo_R)
+        lost.R = R.copy()
+        return lost
     if fit.parallax_px < cfg.min_parallax:
         return MotionEstimate(R, np.zeros(3), MotionStatus.ROTATION, n, fit.inlier_ratio,
                               source, vo_R)
@@ -313,3 +322,8 @@ def _cosine(a: np.ndarray, b: np.ndarray) -> float:
     """The cosine between stacked vectors a, b (K, 3)."""
     den = math.sqrt(float(np.sum(a * a)) * float(np.sum(b * b)))
     return float(np.sum(a * b)) / den if den > 0 else 0.0
+
+
+def turned_while_lost(m: MotionEstimate) -> bool:
+    """Whether a lost window still carries a rotation (the gyro's) to apply."""
+    return m.status.lost and m.source is RotationSource.PRIOR
