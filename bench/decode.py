@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import resource
 import subprocess
 import sys
 import time
@@ -24,6 +23,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from clips import DEFAULT_CACHE, DEFAULT_SOURCE, bench_clips  # noqa: E402
+from memory import peak_rss_mb  # noqa: E402
 
 THREADING = (("AUTO", 0), ("AUTO", 2), ("FRAME", 2), ("SLICE", 2), ("NONE", 1))
 WIDTH = 800
@@ -90,7 +90,7 @@ def child(path: Path, thread_type: str, count: int) -> None:
         n = sum(1 for f in c.decode(s)
                 if f.to_ndarray(format="gray", width=w, height=h, interpolation="AREA") is not None)
         wall = time.perf_counter() - t
-    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    rss = peak_rss_mb()
     print(json.dumps({"fps": n / wall, "rss": rss}))
 
 

@@ -36,6 +36,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from clips import DEFAULT_CACHE, DEFAULT_SOURCE, bench_clips  # noqa: E402
+from memory import peak_rss_mb  # noqa: E402
 
 VARIANTS = ("none", "plane", "plane-serial")
 LABELS = {"none": "no scale stage", "plane": "plane scale, threaded (default)",
@@ -59,7 +60,7 @@ def looped_frames(path: Path, width: int, repeat: int):
 
 def _usage() -> dict:
     ru = resource.getrusage(resource.RUSAGE_SELF)
-    return {"cpu": ru.ru_utime + ru.ru_stime, "peak_rss_mb": ru.ru_maxrss / 1024}
+    return {"cpu": ru.ru_utime + ru.ru_stime, "peak_rss_mb": peak_rss_mb()}
 
 
 def decode_only(path: Path, repeat: int) -> dict:
