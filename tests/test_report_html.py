@@ -126,15 +126,22 @@ def test_dashvo_report_rebuilds_the_page(kitti_run, tmp_path, capsys):
 
 
 def test_gopro_report_with_gps_opens_in_chromium(data_dir, tmp_path):
+    """The GoPro walk with its GPS, the gyro and the fusion: the page shows each, with the
+    figures of summary.json."""
     out = tmp_path / "run"
-    assert main(["run", str(data_dir / "gopro/max-heromode.mp4"), "--gps", "auto", "--out",
-                 str(out), "--quiet"]) == 0
+    assert main(["run", str(data_dir / "gopro/max-heromode.mp4"), "--gps", "auto", "--imu",
+                 "auto", "--fuse", "gps", "--out", str(out), "--quiet"]) == 0
     page = out / "report.html"
     text = page.read_text()
     from dashvo.report.html import _ASSETS
 
     leaflet = (_ASSETS / "leaflet.js").read_text()
     assert "Path against GPS" in text and leaflet[:300] in text  # inlined for the map
+    s = json.loads((out / "summary.json").read_text())
+    assert "GPS fusion" in text and f"RMS {s['fusion']['gps_residual_m']['rms']:.2f} m" in text
+    assert "Orientation against the camera's IMU" in text
+    assert f"RMS {s['rotation_check']['heading_error_rms_deg']:.3f}°" in text
+    assert f"prior {s['imu']['windows']['prior']}" in text
     _check_page(page, tmp_path, plots=3)  # path, speed with GPS, path over the GPS track
 
 

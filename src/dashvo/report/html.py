@@ -218,6 +218,70 @@ def _gps_section(s: dict, data: dict) -> list[str]:
     return parts
 
 
+def _orientation_section(s: dict) -> list[str]:
+    """The heading against the camera's own IMU (`rotation_check`) and what the gyro prior of
+    `--imu auto` did (`imu`)."""
+    parts: list[str] = []
+    rc = s.get("rotation_check") or {}
+    imu = s.get("imu") or {}
+    if not rc and not imu:
+        return parts
+    parts.append("<h2>Orientation against the camera's IMU</h2>")
+    if rc:
+        parts.append(_table([
+            ("reference", _fmt(rc.get("reference"))),
+            ("heading error", f"RMS {_fmt(rc.get('heading_error_rms_deg'), 3)}°, max "
+                              f"{_fmt(rc.get('heading_error_max_deg'), 2)}°, at the end "
+                              f"{_fmt(rc.get('heading_error_final_deg'), 2)}°"),
+            ("heading change", f"VO {_fmt(rc.get('vo_heading_change_deg'), 1)}°, IMU "
+                               f"{_fmt(rc.get('imu_heading_change_deg'), 1)}°"),
+            ("rotation, summed", f"VO {_fmt(rc.get('vo_rotation_total_deg'), 1)}°, IMU "
+                                 f"{_fmt(rc.get('imu_rotation_total_deg'), 1)}° (ratio "
+                                 f"{_fmt(rc.get('rotation_ratio'), 2)})"),
+        ]))
+    if imu:
+        windows = imu.get("windows") or {}
+        applied = imu.get("bias_applied") or []
+        bias = imu.get("bias_deg_s") or []
+        rows = [
+            ("gyro", f"{_fmt(imu.get('frame'))} frame, used for {_fmt(imu.get('use'))}"),
+            ("windows by rotation", ", ".join(f"{k} {v}" for k, v in windows.items()) or "-"),
+            ("time offset", f"{_fmt(imu.get('offset_s'), 3)} s (gyro lag "
+                            f"{_fmt(imu.get('gyro_lag_s'), 3)} s)"),
+            ("axis mapping", "GoPro's known one" if imu.get("mapping_known")
+             else _fmt(imu.get("mapping"))),
+            ("gyro bias", ", ".join(f"{_fmt(b, 3)}°/s{' (taken out)' if a else ''}"
+                                    for b, a in zip(bias, applied)) or "-"),
+        ]
+        if imu.get("dropped"):
+            rows.append(("dropped", _fmt(imu.get("dropped"))))
+        parts.append("<p class='sub'>--imu auto: the gyro turns the trajectory</p>"
+                     + _table(rows))
+    return parts
+
+
+def _fusion_section(s: dict) -> list[str]:
+    """What `--fuse gps` made of the VO and the GPS (`fusion`)."""
+    fz = s.get("fusion") or {}
+    if not fz:
+        return []
+    if fz.get("status") != "fused":
+        return [f"<h2>GPS fusion</h2><p>{html.escape(str(fz.get('status')))}: "
+                f"{html.escape(str(fz.get('reason')))}</p>"]
+    res = fz.get("gps_residual_m") or {}
+    scale = fz.get("scale_m_per_unit") or {}
+    gps = fz.get("gps") or {}
+    return ["<h2>GPS fusion</h2>" + _table([
+        ("GPS", f"{_fmt(gps.get('stream'))}, {_fmt(gps.get('points_in_run'))} points in the run, "
+                f"{_fmt(fz.get('gps_outliers'))} outliers, {len(fz.get('gps_gaps') or [])} gaps"),
+        ("GPS residual", f"RMS {_fmt(res.get('rms'), 2)} m, max {_fmt(res.get('max'), 2)} m"),
+        ("VO scale", f"{_fmt(scale.get('median'), 3)} m per unit ({_fmt(scale.get('min'), 3)}"
+                     f"-{_fmt(scale.get('max'), 3)})"),
+        ("fused path", f"{_fmt(fz.get('path_length_m'), 2)} m, mean speed "
+                       f"{_fmt(fz.get('mean_speed_mps'), 2)} m/s"),
+    ])]
+
+
 def _evaluation_section(run: RunFolder, s: dict) -> list[str]:
     parts: list[str] = []
     ev = s.get("evaluation") or {}
@@ -288,6 +352,8 @@ def _body(run: RunFolder, data: dict) -> str:
             f"<p class='sub'>reference: {html.escape(ref['label'])}</p>" if ref else "")
             + '<div class="plotbox" id="plot-speed"></div>')
     parts += _gps_section(s, data)
+    parts += _fusion_section(s)
+    parts += _orientation_section(s)
     parts += _evaluation_section(run, s)
     parts += _frames_section(run)
     if s.get("config"):
