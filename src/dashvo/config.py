@@ -101,6 +101,10 @@ class MotionConfig:
     spread: str = "bucket"
     bucket_max: int = 2  # features kept per bucket with spread = "bucket"
     threaded: bool = True  # estimate on a worker thread while the next window is tracked
+    # Through a window the VO loses (too few features, no essential matrix) the camera keeps
+    # the last direction of travel at the speed known then (dead reckoning: the speed is held
+    # through it as well), instead of standing still; the window stays a tracking gap.
+    carry_through_gaps: bool = True
 
 
 class PriorUse(StrEnum):

@@ -138,6 +138,8 @@ class VisualOdometry:
         self.speed_samples: list | None = None  # the speed source's final samples, if any
         self.pitch_from_motion_deg: float | None = None
         self._directions: list[np.ndarray] = []
+        # the last OK window's unit direction of travel, carried through windows the VO loses
+        self._last_travel: np.ndarray | None = None
         self._pitch_done = False
         self._pending_motion: tuple | None = None
         # OpenCV releases the GIL: the essential matrix of one window is computed on a second
@@ -250,11 +252,9 @@ class VisualOdometry:
             self._end_gap(rec)
             if m.status is MotionStatus.OK:
                 self._pitch_from_motion(m.direction)
+                self._last_travel = np.array(m.direction, dtype=np.float64)
         else:
-            if turned_while_lost(m):
-                self.integrator.add_motion(m.R, m.direction, 0.0, rec.frame)
-            else:
-                self.integrator.hold(rec.frame)
+            self._through_gap(m, rec, distance)
             if m.status.lost:
                 rec.state = FrameState.LOST
                 if self._lost_since is None:
@@ -263,6 +263,23 @@ class VisualOdometry:
                 rec.state = FrameState(m.status.value)  # still
                 self._end_gap(rec)
         return m
+
+    def _through_gap(self, m: MotionEstimate, rec: PoseRecord, distance: float) -> None:
+        """A window without a motion estimate: still, the pose holds. Lost, the camera turns
+        by the gyro when it knows how (`--imu auto`), and with
+        `motion.carry_through_gaps` moves on along the last direction of travel in its own
+        frame (it turns with the vehicle) at the speed known now; else it stands."""
+        carry = m.status.lost and self.cfg.motion.carry_through_gaps \
+            and self._last_travel is not None
+        gyro = turned_while_lost(m)
+        if not (carry or gyro):
+            self.integrator.hold(rec.frame)
+            return
+        # Without the gyro the camera does not turn: carrying the last windows' turn rate
+        # as well was worse on straight roads than it gained in curves (KITTI blackouts)
+        R = m.R if gyro else np.eye(3)
+        travel = self._last_travel if carry and self._last_travel is not None else np.zeros(3)
+        self.integrator.add_motion(R, travel, distance if carry else 0.0, rec.frame)
 
     def _pitch_from_motion(self, direction: np.ndarray) -> None:
         """Tell the speed source the camera's pitch once the first estimates agree on the
