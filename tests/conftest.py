@@ -7,12 +7,15 @@
   (test_refine_focal, test_refine_focal_cli): ROOM, ROOM_SIZE, ROOM_F, ROOM_K, `turn_path`,
   `room_texture`, `render_room`.
 - `write_video`: grayscale frames as an MPEG-4 file.
+- `blackout_frames`: the pipeline's frame sources with some frames black (tracking gaps on
+  real footage; test_gaps, test_imu_real).
 
 Test modules import these from here (`from conftest import ...`), never from each other.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 from pathlib import Path
@@ -189,3 +192,34 @@ def write_video(path: Path, frames: list[np.ndarray], fps: int = 10) -> None:
                 container.mux(packet)
         for packet in stream.encode():
             container.mux(packet)
+
+
+# ---- tracking gaps on real footage
+class _Blackout:
+    """A frame source whose frames with an index in `dark` are black."""
+
+    def __init__(self, source, dark):
+        self.source, self.dark = source, dark
+
+    def __getattr__(self, name):
+        return getattr(self.source, name)
+
+    def __iter__(self):
+        from dashvo.input.frames import Frame
+
+        for f in self.source:
+            yield Frame(f.index, f.time, np.zeros_like(f.image)) if f.index in self.dark else f
+
+
+@contextlib.contextmanager
+def blackout_frames(dark):
+    """Within it, every source `dashvo.run` opens shows black frames at the indices in
+    `dark` (a range or set)."""
+    import dashvo.runner as runner
+
+    open_source = runner.open_source
+    runner.open_source = lambda *a, **k: _Blackout(open_source(*a, **k), dark)
+    try:
+        yield
+    finally:
+        runner.open_source = open_source

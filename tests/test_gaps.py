@@ -4,43 +4,27 @@ moves on along its last direction at the held speed, without it the pose stands 
 
 Measured (snippet_a, frames 20-29 black, metric at 1.65 m): path +0.1 % and rigid ATE
 0.09 m carried, against -23.8 % and 6.61 m standing; seq00_200 frames 30-49: -0.4 % and
-0.65 m against -14.4 % and 7.81 m (`tests/test_gaps.py`, README "Tracking gaps")."""
+0.65 m against -14.4 % and 7.81 m (README, `dashvo run`)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import blackout_frames
 
 import dashvo
-import dashvo.runner as runner
 from dashvo.config import load_config
 from dashvo.evaluation.alignment import fit_alignment
-from dashvo.input.frames import Frame
 from dashvo.options import RunOptions
+from dashvo.trajectory.poses import path_length
 
 DARK = range(20, 30)
-
-
-class Blackout:
-    """A frame source whose frames in DARK are black."""
-
-    def __init__(self, source):
-        self.source = source
-
-    def __getattr__(self, name):
-        return getattr(self.source, name)
-
-    def __iter__(self):
-        for f in self.source:
-            yield Frame(f.index, f.time, np.zeros_like(f.image)) if f.index in DARK else f
 
 
 @pytest.fixture(scope="module")
 def runs(data_dir):
     """{carry: (RunResult, trajectory (N, 3), ground truth (N, 3))} on snippet_a with DARK."""
-    open_source = runner.open_source
-    runner.open_source = lambda *a, **k: Blackout(open_source(*a, **k))
-    try:
+    with blackout_frames(DARK):
         d = data_dir / "kitti" / "snippet_a"
         gt = np.loadtxt(d / "poses.txt").reshape(-1, 3, 4)[:, :, 3]
         out = {}
@@ -51,13 +35,10 @@ def runs(data_dir):
             est = r.positions
             out[carry] = (r, est, gt[:len(est)])
         return out
-    finally:
-        runner.open_source = open_source
 
 
 def _path_error(est, gt) -> float:
-    length = lambda p: np.linalg.norm(np.diff(p, axis=0), axis=1).sum()  # noqa: E731
-    return length(est) / length(gt) - 1
+    return path_length(est) / path_length(gt) - 1
 
 
 def _se3_ate(est, gt) -> float:

@@ -10,6 +10,7 @@ under a quarter of the VO's own and the GPS RMS within 5 % of the VO's.
 
 import numpy as np
 import pytest
+from conftest import blackout_frames
 
 import dashvo
 from dashvo.cli.main import main
@@ -96,31 +97,14 @@ def test_cli_without_gyro_exits_0_with_a_warning(data_dir, tmp_path, capsys):
     assert "warning: --imu auto: no gyro" in capsys.readouterr().err
 
 
-def test_the_gyro_turns_the_camera_through_frames_the_vo_loses(data_dir, monkeypatch):
+def test_the_gyro_turns_the_camera_through_frames_the_vo_loses(data_dir):
     """A second of black frames (120-149) in the MAX walk: the VO loses every window there
-    and holds its pose; with the gyro the camera keeps turning. Measured: heading RMS against
-    CORI x IORI 1.49 deg VO only, 0.53 deg when lost windows held the gyro's rotation too,
-    0.025 deg now (the same as without the blackout)."""
-    import dashvo.runner as runner
-    from dashvo.input.frames import Frame
-
-    open_source = runner.open_source
-
-    class Blackout:
-        def __init__(self, source):
-            self.source = source
-
-        def __getattr__(self, name):
-            return getattr(self.source, name)
-
-        def __iter__(self):
-            for f in self.source:
-                dark = 120 <= f.index < 150
-                yield Frame(f.index, f.time, np.zeros_like(f.image)) if dark else f
-
-    monkeypatch.setattr(runner, "open_source", lambda *a, **k: Blackout(open_source(*a, **k)))
-    runs = {imu: dashvo.run(data_dir / MAX, options=RunOptions(gps="auto", fov=90, imu=imu))
-            for imu in ("off", "auto")}
+    and cannot tell how the camera turned; with the gyro the camera keeps turning.
+    Measured: heading RMS against CORI x IORI 1.49 deg VO only, 0.53 deg when lost windows
+    held the gyro's rotation too, 0.025 deg now (the same as without the blackout)."""
+    with blackout_frames(range(120, 150)):
+        runs = {imu: dashvo.run(data_dir / MAX, options=RunOptions(gps="auto", fov=90, imu=imu))
+                for imu in ("off", "auto")}
     lost = runs["off"].summary()["motion_estimates"].get("few", 0)
     assert lost >= 5 and runs["auto"].summary()["motion_estimates"].get("few", 0) == lost
     h_off = runs["off"].rotation_check["heading_error_rms_deg"]

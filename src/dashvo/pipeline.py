@@ -269,17 +269,19 @@ class VisualOdometry:
         by the gyro when it knows how (`--imu auto`), and with
         `motion.carry_through_gaps` moves on along the last direction of travel in its own
         frame (it turns with the vehicle) at the speed known now; else it stands."""
-        carry = m.status.lost and self.cfg.motion.carry_through_gaps \
-            and self._last_travel is not None
+        travel = self._last_travel if (m.status.lost and self.cfg.motion.carry_through_gaps) \
+            else None
         gyro = turned_while_lost(m)
-        if not (carry or gyro):
+        if travel is None and not gyro:
             self.integrator.hold(rec.frame)
             return
         # Without the gyro the camera does not turn: carrying the last windows' turn rate
         # as well was worse on straight roads than it gained in curves (KITTI blackouts)
         R = m.R if gyro else np.eye(3)
-        travel = self._last_travel if carry and self._last_travel is not None else np.zeros(3)
-        self.integrator.add_motion(R, travel, distance if carry else 0.0, rec.frame)
+        if travel is None:
+            self.integrator.add_motion(R, np.zeros(3), 0.0, rec.frame)
+        else:
+            self.integrator.add_motion(R, travel, distance, rec.frame)
 
     def _pitch_from_motion(self, direction: np.ndarray) -> None:
         """Tell the speed source the camera's pitch once the first estimates agree on the

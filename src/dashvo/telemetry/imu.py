@@ -68,6 +68,22 @@ def gyro_to_camera(values: np.ndarray, order: str = "ZXY",
     return np.asarray(values, float) @ (body_to_camera @ axis_matrix(order)).T
 
 
+def sample_edges(t: np.ndarray) -> np.ndarray:
+    """(M + 1,) s for sample times t (M,): each sample's rate holds from the midpoint with
+    its predecessor to the midpoint with its successor (the first and last to their own
+    time)."""
+    t = np.asarray(t, float)
+    return np.concatenate([[t[0]], (t[1:] + t[:-1]) / 2, [t[-1]]])
+
+
+def rate_integral(t: np.ndarray, omega: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(edges (M + 1,) s, cumulative integral (M + 1, 3) rad at the edges) of body rates
+    omega (M, 3) rad/s sampled at t (M,), each holding over its span of `sample_edges`."""
+    edges = sample_edges(t)
+    w = np.asarray(omega, float)
+    return edges, np.vstack([np.zeros(3), np.cumsum(w * np.diff(edges)[:, None], axis=0)])
+
+
 def integrate_gyro(t: np.ndarray, omega: np.ndarray, t_frames: np.ndarray) -> np.ndarray:
     """Orientation (K, 3, 3) at increasing `t_frames` relative to the first, from body rates
     (M, 3) rad/s sampled at times `t` (M,). Each sample's rate holds from the midpoint with
@@ -75,10 +91,8 @@ def integrate_gyro(t: np.ndarray, omega: np.ndarray, t_frames: np.ndarray) -> np
     integral is taken as one rotation vector (exact to first order in the rotation per
     frame), and frames are chained: R(k+1) = R(k) exp([rv_k]x)."""
     t = np.asarray(t, float)
-    w = np.asarray(omega, float)
     tf = np.clip(np.asarray(t_frames, float), t[0], t[-1])
-    edges = np.concatenate([[t[0]], (t[1:] + t[:-1]) / 2, [t[-1]]])
-    cum = np.vstack([np.zeros(3), np.cumsum(w * np.diff(edges)[:, None], axis=0)])
+    edges, cum = rate_integral(t, omega)
     at = np.column_stack([np.interp(tf, edges, cum[:, d]) for d in range(3)])
     out = np.empty((len(tf), 3, 3))
     R = np.eye(3)

@@ -32,7 +32,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from dashvo.enums import StrEnum
 from dashvo.errors import InputError
-from dashvo.telemetry.imu import gyro_axis_order, gyro_to_camera
+from dashvo.telemetry.imu import gyro_axis_order, gyro_to_camera, rate_integral, sample_edges
 from dashvo.telemetry.streams import Telemetry
 
 
@@ -59,10 +59,8 @@ class GyroSamples:
 
     @property
     def edges(self) -> np.ndarray:
-        """(M + 1,) s: each sample's rate holds from the midpoint with its predecessor to
-        the midpoint with its successor (as `integrate_gyro`)."""
-        t = self.t
-        return np.concatenate([[t[0]], (t[1:] + t[:-1]) / 2, [t[-1]]])
+        """(M + 1,) s: the span each sample's rate holds over (`sample_edges`)."""
+        return sample_edges(self.t)
 
     def shifted(self, dt: float) -> GyroSamples:
         return GyroSamples(self.t + dt, self.omega)
@@ -154,15 +152,9 @@ class RotationPrior:
         return (A * Rotation.from_rotvec(w)).as_rotvec()
 
 
-def _cumulative(g: GyroSamples) -> tuple[np.ndarray, np.ndarray]:
-    edges = g.edges
-    cum = np.vstack([np.zeros(3), np.cumsum(g.omega * np.diff(edges)[:, None], axis=0)])
-    return edges, cum
-
-
 def _first_order(g: GyroSamples, tau0: np.ndarray, tau1: np.ndarray) -> np.ndarray:
     """(H, 3): the integral of the rates over each window (clipped to the samples)."""
-    edges, cum = _cumulative(g)
+    edges, cum = rate_integral(g.t, g.omega)
     out = np.empty((len(tau0), 3))
     for d in range(3):
         out[:, d] = np.interp(tau1, edges, cum[:, d]) - np.interp(tau0, edges, cum[:, d])
