@@ -15,6 +15,7 @@ from dashvo.trajectory.poses import (
     rot_to_quat,
     rot_to_rotvec,
     rotation_angle_deg,
+    rots_to_quats,
     rotvec_to_rot,
     slerp,
     yaw_deg,
@@ -112,9 +113,9 @@ def test_reintegration_changes_lengths_not_directions():
     assert recs[5].speed == 1.0 and recs[5].pose[0, 3] == pytest.approx(1.0)
 
 
-def test_scipy_slerp_matches_the_former_own_geodesic():
-    """scipy's Slerp gives the rotations of the own geodesic formula it replaced
-    (R0 expm(a logm(R0^T R1))), turns of up to 170 degrees between samples included."""
+def test_slerp_follows_the_geodesic():
+    """The interpolation gives the rotations of the geodesic formula
+    R0 expm(a logm(R0^T R1)), turns of up to 170 degrees between samples included."""
     rng = np.random.default_rng(3)
     t = np.array([0.0, 0.4, 0.5, 1.0, 2.5])
     R = np.array([rotvec_to_rot(rng.normal(0, 1.0, 3)) for _ in t])
@@ -131,3 +132,31 @@ def test_scipy_slerp_matches_the_former_own_geodesic():
     np.testing.assert_allclose(interpolate_rotations(t, R, tn), want, atol=1e-12)
     for a in (0.0, 0.3, 1.0):
         np.testing.assert_allclose(slerp(R[0], R[3], a), own(R[0], R[3], a), atol=1e-12)
+
+
+def test_slerp_matches_scipy_including_half_turns():
+    """The own interpolation (written to keep scipy.spatial out of a run) gives scipy's
+    Slerp to rounding, for random rotations, the identity and turns of 180 degrees."""
+    from scipy.spatial.transform import Rotation, Slerp
+
+    R = Rotation.random(40, random_state=5).as_matrix()
+    R[0] = np.eye(3)
+    R[1] = rotvec_to_rot([np.pi, 0.0, 0.0])
+    R[2] = rotvec_to_rot([0.0, np.pi - 1e-9, 0.0])
+    R[3] = rotvec_to_rot([0.3, 0.0, np.pi])
+    t = np.cumsum(np.r_[0.0, np.random.default_rng(1).uniform(0.1, 1.0, 39)])
+    tn = np.linspace(t[0] - 1.0, t[-1] + 1.0, 400)
+    want = Slerp(t, Rotation.from_matrix(R))(np.clip(tn, t[0], t[-1])).as_matrix()
+    np.testing.assert_allclose(interpolate_rotations(t, R, tn), want, atol=1e-12)
+    for k in range(4):
+        for a in (0.0, 0.25, 1.0):
+            ref = Slerp([0.0, 1.0], Rotation.from_matrix(R[k:k + 2]))(a).as_matrix()
+            np.testing.assert_allclose(slerp(R[k], R[k + 1], a), ref, atol=1e-12)
+
+
+def test_batch_quaternions_match_the_single_conversion():
+    """rots_to_quats takes each of Shepperd's four branches as rot_to_quat does."""
+    R = np.array([rotvec_to_rot(v) for v in ([0.1, 0.2, 0.3], [3.0, 0.1, 0.0],
+                                             [0.0, 3.0, 0.1], [0.1, 0.0, 3.0])]
+                 + [rotvec_to_rot(v) for v in np.random.default_rng(4).normal(0, 2, (30, 3))])
+    np.testing.assert_allclose(rots_to_quats(R), [rot_to_quat(r) for r in R], atol=1e-14)

@@ -15,6 +15,7 @@ from __future__ import annotations
 import os
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -29,7 +30,9 @@ from dashvo.runner import PipelineResult, run_pipeline
 from dashvo.speed.config import SpeedMethod
 from dashvo.speed.road_scale import RoadPlaneScale
 from dashvo.speed.stage import FrameSpeedSource
-from dashvo.telemetry.imu_prior import RotationPrior
+
+if TYPE_CHECKING:  # scipy.spatial, loaded only with --imu auto
+    from dashvo.telemetry.imu_prior import RotationPrior
 
 # the top-level entries a run may write into its output folder
 RUN_OUTPUTS = ("trajectory.tum", "trajectory.kitti", "trajectory.csv", "trajectory.png",

@@ -10,6 +10,7 @@ import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -24,8 +25,10 @@ from dashvo.pipeline import FrameObserver, Gap, VisualOdometry
 from dashvo.speed.road_scale import RoadPlaneScale
 from dashvo.speed.sample import SpeedSample
 from dashvo.speed.stage import FrameSpeedSource, SpeedStage
-from dashvo.telemetry.imu_prior import RotationPrior
 from dashvo.trajectory.integrate import PoseRecord
+
+if TYPE_CHECKING:  # scipy.spatial, loaded only with --imu auto
+    from dashvo.telemetry.imu_prior import RotationPrior
 
 
 @dataclass

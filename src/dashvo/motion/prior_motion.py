@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -27,8 +27,10 @@ from dashvo.motion.essential import (
 )
 from dashvo.motion.known_rotation import fuse_rotation, translation_given_rotation
 from dashvo.telemetry.imu import fit_axis_mapping
-from dashvo.telemetry.imu_prior import RotationPrior
 from dashvo.trajectory.poses import rot_to_rotvec, rotation_angle_deg
+
+if TYPE_CHECKING:  # scipy.spatial, loaded only with --imu auto
+    from dashvo.telemetry.imu_prior import RotationPrior
 
 
 def estimate_with_prior(pts0: np.ndarray, pts1: np.ndarray, K: np.ndarray, cfg: MotionConfig,

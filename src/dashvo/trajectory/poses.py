@@ -12,7 +12,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
+
+# Rotation interpolation is written here rather than taken from scipy.spatial.transform: the
+# interpolation runs on every frame of a run, and importing scipy.spatial (with scipy.linalg
+# and scipy.sparse behind it) costs a run about 12 MB of resident memory, which matters at 4K.
 
 
 def make_pose(R: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -96,10 +99,57 @@ def rot_to_rotvec(R: np.ndarray) -> np.ndarray:
     return w / (2 * math.sin(angle)) * angle
 
 
+def rots_to_quats(R: np.ndarray) -> np.ndarray:
+    """Rotation matrices (N, 3, 3) -> unit quaternions (N, 4) (qx, qy, qz, qw), qw >= 0; each
+    from the largest of its four candidate components (Shepperd's method), as `rot_to_quat`."""
+    m = np.asarray(R, dtype=np.float64).reshape(-1, 3, 3)
+    d0, d1, d2 = m[:, 0, 0], m[:, 1, 1], m[:, 2, 2]
+    tr = d0 + d1 + d2
+    # 4 |q_i|^2 for i = x, y, z, w
+    cand = np.stack([1 + d0 - d1 - d2, 1 - d0 + d1 - d2, 1 - d0 - d1 + d2, 1 + tr], axis=1)
+    k = np.argmax(cand, axis=1)
+    s = 2.0 * np.sqrt(np.maximum(cand[np.arange(len(m)), k], 1e-300))
+    a, b, c = m[:, 2, 1] - m[:, 1, 2], m[:, 0, 2] - m[:, 2, 0], m[:, 1, 0] - m[:, 0, 1]
+    p, q, r = m[:, 0, 1] + m[:, 1, 0], m[:, 0, 2] + m[:, 2, 0], m[:, 1, 2] + m[:, 2, 1]
+    quats = np.stack([
+        np.stack([0.25 * s, p / s, q / s, a / s], axis=1),
+        np.stack([p / s, 0.25 * s, r / s, b / s], axis=1),
+        np.stack([q / s, r / s, 0.25 * s, c / s], axis=1),
+        np.stack([a / s, b / s, c / s, 0.25 * s], axis=1),
+    ], axis=1)[np.arange(len(m)), k]
+    quats /= np.linalg.norm(quats, axis=1, keepdims=True)
+    return np.where(quats[:, 3:4] < 0, -quats, quats)
+
+
+def _quat_mul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Hamilton products (..., 4) of quaternions (x, y, z, w)."""
+    px, py, pz, pw = np.moveaxis(p, -1, 0)
+    qx, qy, qz, qw = np.moveaxis(q, -1, 0)
+    return np.stack([pw * qx + px * qw + py * qz - pz * qy,
+                     pw * qy - px * qz + py * qw + pz * qx,
+                     pw * qz + px * qy - py * qx + pz * qw,
+                     pw * qw - px * qx - py * qy - pz * qz], axis=-1)
+
+
+def _slerp_quats(q0: np.ndarray, q1: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """Rotations (K, 3, 3) a fraction a (K,) of the way from unit quaternions q0 to q1
+    (K, 4) along the shorter geodesic: q0 * exp(a log(q0^-1 q1))."""
+    conj = q0 * np.array([-1.0, -1.0, -1.0, 1.0])
+    rel = _quat_mul(conj, q1)
+    rel = np.where(rel[:, 3:4] < 0, -rel, rel)
+    v = rel[:, :3]
+    sin_half = np.linalg.norm(v, axis=1)
+    half = np.arctan2(sin_half, rel[:, 3])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        axis = np.where(sin_half[:, None] > 1e-15, v / sin_half[:, None], 0.0)
+    step = np.concatenate([axis * np.sin(a * half)[:, None], np.cos(a * half)[:, None]], axis=1)
+    return quat_to_rot(_quat_mul(q0, step))
+
+
 def slerp(R0: np.ndarray, R1: np.ndarray, a: float) -> np.ndarray:
-    """Rotation (3, 3) a fraction `a` (0..1) of the way from R0 to R1 along the geodesic
-    (scipy's `Slerp`)."""
-    return Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([R0, R1])))(float(a)).as_matrix()
+    """Rotation (3, 3) a fraction `a` (0..1) of the way from R0 to R1 along the geodesic."""
+    q = rots_to_quats(np.stack([R0, R1]))
+    return _slerp_quats(q[:1], q[1:], np.array([float(a)]))[0]
 
 
 def interpolate_pose(T0: np.ndarray, T1: np.ndarray, a: float) -> np.ndarray:
@@ -111,7 +161,7 @@ def interpolate_pose(T0: np.ndarray, T1: np.ndarray, a: float) -> np.ndarray:
 
 def interpolate_rotations(t: np.ndarray, R: np.ndarray, t_new: np.ndarray) -> np.ndarray:
     """Rotations (M, 3, 3) at increasing times t (M,) s -> (K, 3, 3) at `t_new` (K,) s by
-    spherical linear interpolation (scipy's `Slerp`) between the neighbouring samples,
+    spherical linear interpolation between the neighbouring samples,
     clamped to the first and last sample; of samples at the same time the last counts."""
     t = np.asarray(t, float)
     R = np.asarray(R, float)
@@ -121,7 +171,10 @@ def interpolate_rotations(t: np.ndarray, R: np.ndarray, t_new: np.ndarray) -> np
     keep = np.append(np.diff(t) > 0, True)  # the last of each run of equal times
     if keep.sum() == 1:
         return np.repeat(R[keep], len(tn), axis=0)
-    return Slerp(t[keep], Rotation.from_matrix(R[keep]))(tn).as_matrix()
+    t, q = t[keep], rots_to_quats(R[keep])
+    i = np.clip(np.searchsorted(t, tn, side="right") - 1, 0, len(t) - 2)
+    a = (tn - t[i]) / (t[i + 1] - t[i])
+    return _slerp_quats(q[i], q[i + 1], a)
 
 
 def yaw_deg(R: np.ndarray) -> float:
