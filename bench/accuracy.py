@@ -26,9 +26,11 @@ Runs per drive:
 The peer (`bench/peer.py`, mono-vo's method without ground-truth scale) runs once per
 KITTI drive and on the GoPro clip (90 deg, as dashvo's path run); it is deterministic.
 
-`--seeds` runs every dashvo run once per seed, with `speed.seed` set by a temporary TOML
-(merged with a `--config` given through `--dashvo-arg`); without it the configuration's own
-seed is used. `--dashvo-arg` values are split like a shell line and appended to every dashvo
+`--seeds` runs every dashvo run once per seed, with `speed.seed` and `motion.seed` (the
+samples of the essential matrix's robust fit) set by a temporary TOML (merged with a
+`--config` given through `--dashvo-arg`); without it the configuration's own seeds are used.
+The figures move with the seed as much as with many a change of method: compare ranges.
+`--dashvo-arg` values are split like a shell line and appended to every dashvo
 run (they come last, so they win). A run that fails prints one line and leaves FAIL in its
 cells; the bench goes on.
 """
@@ -310,18 +312,19 @@ def split_extra_args(values: Sequence[str]) -> tuple[list[str], str | None, str]
 
 def config_for_seed(seed: int | None, s: Settings, folder: Path) -> list[str]:
     """The --config arguments of a run: the user's file as given without a seed; with one, a
-    temporary TOML `[speed] seed = N`, or the user's configuration with that seed (complete,
+    temporary TOML `[speed] seed = N`, `[motion] seed = N`, or the user's configuration with
+    those seeds (complete,
     written by dashvo.config.config_to_toml)."""
     if seed is None:
         return ["--config", s.user_config] if s.user_config else []
     path = folder / f"seed{seed}.toml"
     if s.user_config is None:
-        text = f"[speed]\nseed = {seed}\n"
+        text = f"[speed]\nseed = {seed}\n\n[motion]\nseed = {seed}\n"
     else:
         from dashvo.config import config_to_toml, load_config
 
         cfg = load_config(s.user_config, s.preset)
-        cfg.speed.seed = seed
+        cfg.speed.seed = cfg.motion.seed = seed
         text = config_to_toml(cfg)
     path.write_text(text, encoding="utf-8")
     return ["--config", str(path)]
@@ -643,7 +646,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--drives", nargs="+", choices=names, default=names, metavar="DRIVE",
                     help=f"drives to run (default all: {' '.join(names)})")
     ap.add_argument("--seeds", nargs="+", type=int, metavar="N",
-                    help="speed.seed values, one dashvo run each (default: the config's own)")
+                    help="speed.seed and motion.seed values, one dashvo run each (default: the "
+                         "config's own)")
     ap.add_argument("--dashvo-arg", action="append", default=[], metavar="ARG",
                     help="extra `dashvo run` arguments for every dashvo run, e.g. "
                          "--dashvo-arg=--config=x.toml (repeatable; split like a shell line)")
@@ -679,7 +683,7 @@ def main(argv: list[str] | None = None) -> int:
     wall = time.perf_counter() - start
     rows = build_rows(drives, seeds, outcomes)
 
-    seed_text = ("config default (speed.seed as configured)" if seeds == [None]
+    seed_text = ("config default (speed.seed, motion.seed as configured)" if seeds == [None]
                  else " ".join(str(x) for x in seeds))
     print(f"dashvo accuracy bench: {dashvo_revision()}")
     print(f"data {data}; seeds: {seed_text}; extra dashvo args: "

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 import dashvo.motion.essential as essential
+import dashvo.motion.prior_motion as prior_motion
 import dashvo.pipeline as pipeline
 from dashvo.config import MotionConfig, load_config
 from dashvo.runner import run_pipeline
@@ -39,7 +40,7 @@ def record_windows(drive: Path) -> list[tuple]:
     cfg = load_config()
     cfg.motion.threaded = False
     windows: list[tuple] = []
-    original = pipeline.estimate_motion
+    original = prior_motion.estimate_motion
     frames: list[int] = []
     keyframe = pipeline.VisualOdometry._keyframe
 
@@ -53,19 +54,24 @@ def record_windows(drive: Path) -> list[tuple]:
         windows.append((end - n, end, p0.copy(), p1.copy(), K.copy()))
         return original(p0, p1, K, mcfg)
 
-    pipeline.estimate_motion, pipeline.VisualOdometry._keyframe = spy, spy_keyframe
+    prior_motion.estimate_motion, pipeline.VisualOdometry._keyframe = spy, spy_keyframe
     try:
         run_pipeline(drive, cfg)
     finally:
-        pipeline.estimate_motion, pipeline.VisualOdometry._keyframe = original, keyframe
+        prior_motion.estimate_motion, pipeline.VisualOdometry._keyframe = original, keyframe
     return windows
 
 
 def motion_config(name: str) -> MotionConfig:
+    """`estimator[:hypotheses][:key=value...]`, e.g. `usac-lmeds:300:seed=1:refine_rounds=3`
+    (keys: integer fields of MotionConfig)."""
     base = load_config().motion
-    estimator, _, n = name.partition(":")
+    estimator, *rest = name.split(":")
     cfg = replace(base, estimator=estimator)
-    return replace(cfg, lmeds_hypotheses=int(n)) if n else cfg
+    for part in rest:
+        key, eq, value = part.partition("=")
+        cfg = replace(cfg, **({key: int(value)} if eq else {"lmeds_hypotheses": int(part)}))
+    return cfg
 
 
 def evaluate(windows: list[tuple], gt: np.ndarray, cfg: MotionConfig) -> dict:
@@ -111,7 +117,7 @@ def main() -> None:
     data = os.environ.get("DASHVO_DATA")
     if not data:
         raise SystemExit("set DASHVO_DATA to the shared data folder")
-    print(f"{'drive':10s} {'estimator':16s} {'ms/est':>7s} {'refine':>7s}  {'rot mean':>8s} "
+    print(f"{'drive':10s} {'estimator':32s} {'ms/est':>7s} {'refine':>7s}  {'rot mean':>8s} "
           f"{'rot max':>7s}  {'dir mean':>8s} {'dir max':>7s}  held")
     for name in args.drives:
         drive = Path(data) / "kitti" / name
@@ -121,7 +127,7 @@ def main() -> None:
         windows = record_windows(drive)
         for est in args.estimators:
             r = evaluate(windows, gt, motion_config(est))
-            print(f"{name:10s} {est:16s} {r['ms']:7.2f} {r['refine_ms']:7.2f}  "
+            print(f"{name:10s} {est:32s} {r['ms']:7.2f} {r['refine_ms']:7.2f}  "
                   f"{r['rot'].mean():8.4f} {r['rot'].max():7.3f}  {r['dir'].mean():8.3f} "
                   f"{r['dir'].max():7.2f}  {r['held']}/{len(windows)}", flush=True)
 

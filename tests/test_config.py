@@ -33,6 +33,7 @@ def test_toml_overrides_and_round_trip(tmp_path):
     ("[detect]\ngrid_rows = 3\nfast_threshold = [1, 2]\n", "grid_rows=3"),
     ("[motion]\nspread = 'cluster'\n", "motion.spread"),
     ("[motion]\nbucket_max = 0\n", "bucket_max"),
+    ("[motion]\nseed = -1\n", "motion.seed"),
     ("[motion\n", "not valid TOML"),
 ])
 def test_bad_config_files(tmp_path, text, message):

@@ -173,3 +173,41 @@ def test_usac_lmeds_keeps_opencvs_inlier_rule():
     # a displaced point can land near its epipolar line: a few of them pass, as in OpenCV's
     assert E2 is not None and inl[bad].mean() < 0.15 and inl[good].mean() > 0.9
     assert abs(inl[bad].mean() - mask.ravel()[bad].mean()) < 0.1
+
+
+@pytest.mark.parametrize("estimator", ["lmeds", "usac-lmeds"])
+def test_seed_draws_other_samples_and_keeps_inliers_on_their_points(estimator):
+    """motion.seed: other samples (OpenCV's LMedS sees the points in another order), the
+    same motion within the noise, and the inlier mask still belongs to the points as given
+    (the wrong matches are the outliers whatever the order)."""
+    R = rotvec_to_rot(np.radians([0.3, 2.0, 0.0]))
+    c = np.array([0.1, 0.0, 1.0])
+    p0, p1 = two_views(R, c, noise=0.4, seed=3)
+    rng = np.random.default_rng(8)
+    bad = rng.choice(len(p1), 40, replace=False)
+    p1[bad] += rng.uniform(-40, 40, (40, 2))
+    runs = [estimate_motion(p0, p1, K, MotionConfig(estimator=estimator, seed=s, refine=False))
+            for s in (0, 0, 1, 2)]
+    assert np.array_equal(runs[0].R, runs[1].R)  # one seed, one answer
+    assert not all(np.array_equal(runs[0].R, m.R) for m in runs[2:])  # other samples
+    for m in runs:
+        assert rotation_angle_deg(m.R.T @ R) < 0.3
+        assert math.degrees(math.acos(np.clip(m.direction @ c / np.linalg.norm(c), -1, 1))) < 3
+
+
+def test_lmeds_inliers_follow_the_points_through_a_shuffled_order():
+    from dashvo.motion.essential import _essential
+
+    R = rotvec_to_rot(np.radians([0.0, 1.5, 0.0]))
+    p0, p1 = two_views(R, np.array([0.0, 0.0, 1.0]), noise=0.3, seed=4)
+    bad = np.arange(0, len(p1), 5)
+    p1[bad] += np.random.default_rng(2).uniform(-40, 40, (len(bad), 2))
+    masks = []
+    for seed in (0, 3, 7):
+        found = _essential(p0, p1, K, MotionConfig(seed=seed))
+        assert found is not None
+        inl = found[1]
+        # a displaced point can land near its epipolar line: a few of them pass
+        assert inl[bad].mean() < 0.15 and np.delete(inl, bad).mean() > 0.9
+        masks.append(inl)
+    assert np.mean(masks[0] == masks[1]) > 0.95 and np.mean(masks[0] == masks[2]) > 0.95

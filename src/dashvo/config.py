@@ -83,6 +83,10 @@ class MotionConfig:
     # time); "ransac", "magsac"
     estimator: str = "lmeds"
     lmeds_hypotheses: int = 300
+    # The robust fit's samples, the same every run with one seed: usac-lmeds's generator
+    # state; for OpenCV's estimators (their generator is fixed) the order the points are
+    # given in, 0 = as tracked. End-to-end figures move with it (bench/accuracy.py --seeds).
+    seed: int = 0
     ransac_threshold: float = 1.0  # px, for ransac / magsac
     confidence: float = 0.999
     refine: bool = True  # least-squares refinement of (R, t) on the inliers (not in the paper)
@@ -198,6 +202,8 @@ class Config:
                               f"{m.estimator!r}")
         if m.lmeds_hypotheses < 1:
             raise ConfigError("motion.lmeds_hypotheses must be at least 1")
+        if m.seed < 0:
+            raise ConfigError("motion.seed must be 0 or more")
         if m.spread not in ("bucket", "all"):
             raise ConfigError(f"motion.spread: bucket or all, not {m.spread!r}")
         if m.bucket_max < 1:

@@ -139,14 +139,22 @@ def _essential(p0: np.ndarray, p1: np.ndarray, K: np.ndarray, cfg: MotionConfig
     by the configured estimator; None when there is none."""
     try:
         if cfg.estimator == "usac-lmeds":
-            E, inl = find_essential_lmeds(p0, p1, K, cfg.lmeds_hypotheses, cfg.confidence)
+            E, inl = find_essential_lmeds(p0, p1, K, cfg.lmeds_hypotheses, cfg.confidence,
+                                          cfg.seed)
         else:
-            E, mask = cv2.findEssentialMat(p0, p1, K, method=_METHODS[cfg.estimator],
+            # OpenCV draws its samples from a generator of its own, seeded the same every
+            # call: another seed gives it the points in another order, hence other samples
+            order = (np.arange(len(p0)) if cfg.seed == 0
+                     else np.random.default_rng(cfg.seed).permutation(len(p0)))
+            E, mask = cv2.findEssentialMat(p0[order], p1[order], K,
+                                           method=_METHODS[cfg.estimator],
                                            prob=cfg.confidence, threshold=cfg.ransac_threshold)
             if E is None or E.shape[0] < 3:
                 return None
             E = E[:3]
-            inl = mask.ravel().astype(bool) if mask is not None else np.ones(len(p0), bool)
+            inl = np.ones(len(p0), bool)
+            if mask is not None:
+                inl[order] = mask.ravel().astype(bool)
     except cv2.error:  # the five-point solver asserts on degenerate samples (solvePoly)
         return None
     return (E, inl) if E is not None else None

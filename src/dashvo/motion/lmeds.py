@@ -17,10 +17,9 @@ import cv2
 import numpy as np
 
 _TINY_THRESHOLD_PX = 1e-3  # USAC's termination counts inliers at this: none, so no early stop
-_SEED = 0  # the samples are drawn the same way every run
 
 
-def _usac_params(hypotheses: int, confidence: float) -> cv2.UsacParams:
+def _usac_params(hypotheses: int, confidence: float, seed: int) -> cv2.UsacParams:
     p = cv2.UsacParams()
     p.score = cv2.SCORE_METHOD_LMEDS
     p.sampler = cv2.SAMPLING_UNIFORM
@@ -29,7 +28,7 @@ def _usac_params(hypotheses: int, confidence: float) -> cv2.UsacParams:
     p.maxIterations = hypotheses
     p.confidence = confidence
     p.threshold = _TINY_THRESHOLD_PX
-    p.randomGeneratorState = _SEED
+    p.randomGeneratorState = seed
     return p
 
 
@@ -55,13 +54,16 @@ def lmeds_inliers(err: np.ndarray, model_points: int = 5) -> np.ndarray:
 
 
 def find_essential_lmeds(p0: np.ndarray, p1: np.ndarray, K: np.ndarray, hypotheses: int = 300,
-                         confidence: float = 0.999) -> tuple[np.ndarray | None, np.ndarray]:
+                         confidence: float = 0.999, seed: int = 0
+                         ) -> tuple[np.ndarray | None, np.ndarray]:
     """(E (3, 3) or None, inlier mask (N,) bool) from pixel positions (N, 2) float64 in two
-    views of camera K, by least median of squares over `hypotheses` five-point samples."""
+    views of camera K, by least median of squares over `hypotheses` five-point samples drawn
+    by a generator seeded with `seed`."""
     n = len(p0)
     if n < 5:
         return None, np.zeros(n, bool)
-    E, _ = cv2.findEssentialMat(p0, p1, K, K, None, None, _usac_params(hypotheses, confidence))
+    params = _usac_params(hypotheses, confidence, seed)
+    E, _ = cv2.findEssentialMat(p0, p1, K, K, None, None, params)
     if E is None or E.shape[0] < 3:
         return None, np.zeros(n, bool)
     E = E[:3]
