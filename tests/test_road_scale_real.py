@@ -215,3 +215,29 @@ def test_threads_give_the_same_run_as_one(data_dir):
     np.testing.assert_array_equal(results[0][0], results[1][0])
     np.testing.assert_array_equal(results[0][1], results[1][1])
     assert results[0][0].max() > 5.0
+
+
+def test_a_run_keeps_slim_windows(data_dir):
+    """Every window's per-point arrays and geometry are let go once it is accepted (an hour
+    of video has tens of thousands of windows); what the speed files need stays."""
+    from dashvo.config import load_config
+    from dashvo.runner import run_pipeline
+    from dashvo.speed.road_scale import RoadPlaneScale
+
+    cfg = load_config()
+    cfg.speed.enabled = True
+    scales = []
+
+    def factory(cam, c=cfg):
+        scales.append(RoadPlaneScale(cam, c.speed, camera_height=KITTI_HEIGHT))
+        return scales[-1]
+
+    run = run_pipeline(data_dir / "kitti/snippet_a", cfg, speed_factory=factory)
+    windows = scales[0].windows
+    assert len(windows) >= 20 and run.speed_samples
+    for w in windows:
+        assert w.still_xy.size == 0 and w.moving_xy.size == 0
+        assert w.motion is None and w.normal_obs is None
+    ok = [w for w in windows if w.flag == "ok"]
+    assert len(ok) >= 0.9 * len(windows)
+    assert all(np.isfinite(w.length) and w.inliers >= 5 and np.isfinite(w.speed) for w in ok)

@@ -226,7 +226,7 @@ class RoadPlaneScale:
         if fused.rejected:
             w.flag = WindowFlag.REJECTED
         w.speed, w.fused_sigma = fused.speed, fused.sigma
-        self.windows.append(w)
+        self.windows.append(w.slim())
         if w.flag is WindowFlag.OK and w.direction is not None:
             self._travel.append((mid, prior.R_wc @ w.direction))
             while self._travel and self._travel[0][0] < mid - self.pcfg.travel_seconds:

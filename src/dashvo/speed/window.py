@@ -4,7 +4,7 @@ was known before (WindowPrior), what was measured (WindowScale) and how it ended
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -71,6 +71,13 @@ class WindowScale:
     @property
     def duration(self) -> float:
         return self.t1 - self.t0
+
+    def slim(self) -> WindowScale:
+        """This window without the per-point arrays and the geometry only the window's own
+        acceptance reads (still_xy, moving_xy, normal_obs, motion): what a run keeps of
+        every window, so that the windows of an hour of video do not hold their road points."""
+        return replace(self, still_xy=np.zeros((0, 2)), moving_xy=np.zeros((0, 2)),
+                       normal_obs=None, motion=None)
 
     @property
     def measured_speed(self) -> float:
