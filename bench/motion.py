@@ -2,6 +2,7 @@
 
     DASHVO_DATA=../shared/data python bench/motion.py [--drives snippet_a raw_0005 seq00_200]
         [--estimators lmeds usac-lmeds:134 usac-lmeds:300 usac-lmeds:1000 ransac magsac]
+    python bench/motion.py --cluster [--estimators ...]
 
 Each drive is run once with the default configuration (motion on the main thread) to record
 every window's correspondences; every estimator then estimates every window again
@@ -11,6 +12,11 @@ relative pose over the same frames: rotation angle, direction of travel (windows
 more than 5 cm), and how many windows it held. `usac-lmeds:N` is `motion.estimator =
 "usac-lmeds"` with `motion.lmeds_hypotheses = N`. CPU times are process times (less sensitive
 to a busy machine than wall time, not immune to it).
+
+`--cluster` (no data needed) runs each estimator, bucketed as configured, on the synthetic scene
+of tests/test_motion.py's dense-cluster case (a 1 deg turn with a third of the features on
+an object that keeps its place ahead, 8 scenes x 4 seeds of the robust fit) and prints the
+mean and largest yaw error.
 """
 
 from __future__ import annotations
@@ -109,11 +115,47 @@ def evaluate(windows: list[tuple], gt: np.ndarray, cfg: MotionConfig) -> dict:
             "dir": np.array(dirs), "held": held}
 
 
+def cluster_errors(cfg: MotionConfig, scenes: int = 8, seeds: int = 4) -> np.ndarray:
+    """Yaw errors (deg) on scenes with a dense cluster of features on an object that keeps
+    its place ahead of a turning camera (tests/test_motion.py's case), seed by seed."""
+    from dashvo.trajectory.poses import rotvec_to_rot, yaw_deg
+
+    K = np.array([[460.0, 0, 400], [0, 460.0, 120], [0, 0, 1]])
+    R = rotvec_to_rot(np.radians([0.0, -1.0, 0.0]))
+    c = np.array([0.0, 0.0, 0.35])
+
+    def proj(X: np.ndarray) -> np.ndarray:
+        x = X @ K.T
+        return x[:, :2] / x[:, 2:]
+
+    out = []
+    for seed in range(seeds):
+        for scene in range(scenes):
+            rng = np.random.default_rng(scene)
+            X = np.c_[rng.uniform(-12, 12, 100), rng.uniform(-4, 1.6, 100),
+                      rng.uniform(5, 40, 100)]
+            obj = np.c_[rng.uniform(2, 3, 50), rng.uniform(-0.2, 1.3, 50),
+                        rng.uniform(8, 8.3, 50)]
+            p0 = proj(np.r_[X, obj]) + rng.normal(0, 0.3, (150, 2))
+            p1 = proj(np.r_[(X - c) @ R, obj]) + rng.normal(0, 0.3, (150, 2))
+            m = essential.estimate_motion(p0, p1, K, replace(cfg, seed=seed))
+            out.append(abs(yaw_deg(m.R) - yaw_deg(R)))
+    return np.array(out)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--drives", nargs="+", default=list(DRIVES))
     ap.add_argument("--estimators", nargs="+", default=list(ESTIMATORS))
+    ap.add_argument("--cluster", action="store_true",
+                    help="the synthetic dense-cluster scenes instead of the KITTI drives")
     args = ap.parse_args()
+    if args.cluster:
+        print(f"{'estimator':32s} {'yaw err mean':>12s} {'max':>7s}  (deg, 8 scenes x 4 seeds)")
+        for est in args.estimators:
+            e = cluster_errors(motion_config(est))
+            print(f"{est:32s} {e.mean():12.3f} {e.max():7.3f}", flush=True)
+        return
     data = os.environ.get("DASHVO_DATA")
     if not data:
         raise SystemExit("set DASHVO_DATA to the shared data folder")

@@ -49,3 +49,13 @@ def test_motion_interval_follows_frame_rate():
     assert cfg.motion_interval(30.0) >= 4
     cfg.motion.interval = 3
     assert cfg.motion_interval(60.0) == 3
+
+
+def test_fast_preset_takes_usacs_solver_and_two_pyramid_levels(tmp_path):
+    cfg = load_config(preset="fast")
+    assert cfg.motion.estimator == "usac-lmeds" and cfg.speed.plane.lk_levels == 2
+    assert cfg.motion.spread == load_config().motion.spread  # the rest is the default's
+    p = tmp_path / "c.toml"
+    p.write_text("[speed.plane]\nlk_levels = 3\n")
+    over = load_config(p, preset="fast")  # a file overrides the preset
+    assert over.speed.plane.lk_levels == 3 and over.motion.estimator == "usac-lmeds"

@@ -14,6 +14,7 @@ from conftest import blackout_frames
 
 import dashvo
 from dashvo.cli.main import main
+from dashvo.config import Config, load_config
 from dashvo.options import RunOptions
 from dashvo.telemetry.imu import imu_orientation
 from dashvo.telemetry.imu_prior import load_rotation_prior
@@ -22,7 +23,7 @@ from dashvo.trajectory.poses import rotation_angle_deg
 
 MAX = "gopro/max-heromode.mp4"
 KARMA = "gopro/karma.mp4"
-GPS_TOLERANCE = 1.05  # GPS RMS with the gyro at most 5 % above the VO's (measured: -0.2 %)
+GPS_TOLERANCE = 1.05  # GPS RMS with the gyro at most 5 % above the VO's (medians of seeds)
 
 
 @pytest.fixture(scope="module")
@@ -66,17 +67,30 @@ def test_max_gyro_and_iori_give_the_image_rotation(data_dir):
     assert np.mean(err_body) > 10 * np.mean(err_image)
 
 
+def _seeded(seed: int) -> Config:
+    """The default configuration with the robust fit's and the speed's samples of `seed`."""
+    cfg = load_config()
+    cfg.motion.seed = cfg.speed.seed = seed
+    return cfg
+
+
 def test_karma_heading_and_gps(data_dir):
-    """HERO5 on a Karma drone: no stabilisation, no CORI; the drone's GPS (GPRI). Measured:
-    GPS RMS 5.85 -> 5.43 m, heading RMS against the integrated gyro 0.40 -> 0.10 deg."""
+    """HERO5 on a Karma drone: no stabilisation, no CORI; the drone's GPS (GPRI). The GPS RMS
+    moves by a metre with the essential matrix's samples alone (4.5-6.2 m over seeds 0-4), so
+    the medians of three seeds are compared. Measured: 5.73 -> 5.43 m (seeds 0-4 the same);
+    heading RMS against the integrated gyro 0.40 -> 0.10 deg."""
     video = data_dir / KARMA
-    off = dashvo.run(video, options=RunOptions(gps="auto"))
-    on = dashvo.run(video, options=RunOptions(gps="auto", imu="auto"))
-    assert on.rotation_check["reference"] == "GYRO integrated"
-    assert (on.rotation_check["heading_error_rms_deg"]
-            < 0.5 * off.rotation_check["heading_error_rms_deg"])
-    assert on.gps.rms_m <= GPS_TOLERANCE * off.gps.rms_m
-    assert on.imu is not None and on.imu.frame == "body"
+    rms_off, rms_on = [], []
+    for seed in (0, 1, 2):
+        off = dashvo.run(video, options=RunOptions(gps="auto", config=_seeded(seed)))
+        on = dashvo.run(video, options=RunOptions(gps="auto", imu="auto", config=_seeded(seed)))
+        assert on.rotation_check["reference"] == "GYRO integrated"
+        assert (on.rotation_check["heading_error_rms_deg"]
+                < 0.5 * off.rotation_check["heading_error_rms_deg"])
+        assert on.imu is not None and on.imu.frame == "body"
+        rms_off.append(off.gps.rms_m)
+        rms_on.append(on.gps.rms_m)
+    assert np.median(rms_on) <= GPS_TOLERANCE * np.median(rms_off)
 
 
 @pytest.mark.parametrize("footage", ["kitti/snippet_a", "dashcam/solidWhiteRight.mp4"])

@@ -78,9 +78,10 @@ class MotionConfig:
     interval: int = 0  # n: frames between essential-matrix estimates; 0 = from interval_s
     interval_s: float = 0.15  # with interval = 0: n = round(fps * interval_s), at least 1
     # "lmeds" (paper): cv2.findEssentialMat's LMedS (134 samples, 0.3 ms each in its
-    # five-point solver); "usac-lmeds": the same least median of squares over
-    # `lmeds_hypotheses` samples of USAC's faster solver (dashvo.motion.lmeds: a fifth of the
-    # time); "ransac", "magsac"
+    # five-point solver); "usac-lmeds": least median of squares over `lmeds_hypotheses`
+    # samples of USAC's five-point solver (dashvo.motion.lmeds: a fifth of the time, lower
+    # rotation errors per window on the KITTI drives, but tipped further by a dense cluster
+    # on a moving object: tests/test_motion.py, README); "ransac", "magsac"
     estimator: str = "lmeds"
     lmeds_hypotheses: int = 300
     # The robust fit's samples, the same every run with one seed: usac-lmeds's generator
@@ -227,6 +228,11 @@ class Config:
 
 PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     "paper": {},
+    # A quarter less CPU a frame (1080p: 0.49-0.54 of decoding alone, not 0.41): USAC's
+    # five-point solver and road points on two pyramid levels. Accuracy over five seeds as
+    # the default's, but a dense cluster of features on a moving object tips it further
+    # (README, "How far the figures move with the samples").
+    "fast": {"motion": {"estimator": "usac-lmeds"}, "speed": {"plane": {"lk_levels": 2}}},
 }
 
 

@@ -73,7 +73,7 @@ class PlaneScaleConfig:
     # expansion) slide along the edge and read the road as standing still.
     min_texture_along: float = 0.2
     lk_window: int = 15  # px
-    lk_levels: int = 3
+    lk_levels: int = 3  # 2 (preset "fast"): cheaper pyramids; figures move within their seed spread
     fb_threshold: float = 0.5  # px, forward-backward error allowed (0: no backward check)
     predict: bool = True  # look for road points where the road's last motion puts them
     # The corridor ahead in which points count as road, in camera heights (scale-free):
