@@ -34,7 +34,7 @@ import dashvo.motion.prior_motion as prior_motion
 import dashvo.pipeline as pipeline
 from dashvo.config import MotionConfig, load_config
 from dashvo.runner import run_pipeline
-from dashvo.trajectory.poses import rotation_angle_deg
+from dashvo.trajectory.poses import rotation_angle_deg, rotvec_to_rot, yaw_deg
 
 DRIVES = ("snippet_a", "raw_0005", "seq00_200")
 ESTIMATORS = ("lmeds", "usac-lmeds:134", "usac-lmeds:300", "usac-lmeds:1000", "ransac",
@@ -118,8 +118,6 @@ def evaluate(windows: list[tuple], gt: np.ndarray, cfg: MotionConfig) -> dict:
 def cluster_errors(cfg: MotionConfig, scenes: int = 8, seeds: int = 4) -> np.ndarray:
     """Yaw errors (deg) on scenes with a dense cluster of features on an object that keeps
     its place ahead of a turning camera (tests/test_motion.py's case), seed by seed."""
-    from dashvo.trajectory.poses import rotvec_to_rot, yaw_deg
-
     K = np.array([[460.0, 0, 400], [0, 460.0, 120], [0, 0, 1]])
     R = rotvec_to_rot(np.radians([0.0, -1.0, 0.0]))
     c = np.array([0.0, 0.0, 0.35])

@@ -9,6 +9,8 @@
 - `write_video`: grayscale frames as an MPEG-4 file.
 - `blackout_frames`: the pipeline's frame sources with some frames black (tracking gaps on
   real footage; test_gaps, test_imu_real).
+- `load_bench`: a script of bench/ as a module (test_bench_accuracy; test_motion uses the
+  dense-cluster scenes of bench/motion.py).
 
 Test modules import these from here (`from conftest import ...`), never from each other.
 """
@@ -16,8 +18,10 @@ Test modules import these from here (`from conftest import ...`), never from eac
 from __future__ import annotations
 
 import contextlib
+import importlib.util
 import math
 import os
+import sys
 from pathlib import Path
 
 import cv2
@@ -223,3 +227,16 @@ def blackout_frames(dark):
         yield
     finally:
         runner.open_source = open_source
+
+
+BENCH = Path(__file__).resolve().parents[1] / "bench"
+
+
+def load_bench(name: str):
+    """bench/<name>.py as a module (the bench scripts are not a package)."""
+    spec = importlib.util.spec_from_file_location(f"bench_{name}", BENCH / f"{name}.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up
+    spec.loader.exec_module(module)
+    return module

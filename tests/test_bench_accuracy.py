@@ -3,32 +3,18 @@ known answers (bench/accuracy.py, bench/peer.py)."""
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import load_bench
 
 from dashvo.config import load_config
 from dashvo.speed import SpeedSample
 from dashvo.trajectory.readers import Trajectory
 
-BENCH = Path(__file__).resolve().parents[1] / "bench"
-
-
-def _load(name: str):
-    spec = importlib.util.spec_from_file_location(f"bench_{name}", BENCH / f"{name}.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up
-    spec.loader.exec_module(module)
-    return module
-
-
-acc = _load("accuracy")
-peer = _load("peer")
+acc = load_bench("accuracy")
+peer = load_bench("peer")
 
 
 def rot_y(deg: float) -> np.ndarray:

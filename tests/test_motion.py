@@ -4,10 +4,11 @@ import math
 
 import numpy as np
 import pytest
+from conftest import load_bench
 
 from dashvo.config import MotionConfig
 from dashvo.motion.essential import estimate_motion, spread_mask
-from dashvo.trajectory.poses import rotation_angle_deg, rotvec_to_rot, yaw_deg
+from dashvo.trajectory.poses import rotation_angle_deg, rotvec_to_rot
 
 K = np.array([[700.0, 0, 400], [0, 700.0, 240], [0, 0, 1]])
 
@@ -108,27 +109,13 @@ def test_spread_mask_thins_dense_clusters_only():
 
 def test_dense_cluster_on_a_moving_object_does_not_tip_the_rotation():
     """A turning car (1 deg yaw, 0.35 m forward) with a dense patch of features on something
-    that keeps its place ahead of the camera (a cyclist at 8 m): on every feature the robust
-    fit can take the cluster for the scene and trade yaw for a sideways translation (the
-    failure on kitti/raw_0005); bucketed, the static scene decides."""
-    K1 = np.array([[460.0, 0, 400], [0, 460.0, 120], [0, 0, 1]])
-    R = rotvec_to_rot(np.radians([0.0, -1.0, 0.0]))
-    c = np.array([0.0, 0.0, 0.35])
-
-    def proj(X):
-        x = X @ K1.T
-        return x[:, :2] / x[:, 2:]
-
-    errors = {"all": [], "bucket": []}
-    for seed in range(8):
-        rng = np.random.default_rng(seed)
-        X = np.c_[rng.uniform(-12, 12, 100), rng.uniform(-4, 1.6, 100), rng.uniform(5, 40, 100)]
-        obj = np.c_[rng.uniform(2, 3, 50), rng.uniform(-0.2, 1.3, 50), rng.uniform(8, 8.3, 50)]
-        p0 = proj(np.r_[X, obj]) + rng.normal(0, 0.3, (150, 2))
-        p1 = proj(np.r_[(X - c) @ R, obj]) + rng.normal(0, 0.3, (150, 2))
-        for spread in errors:
-            m = estimate_motion(p0, p1, K1, MotionConfig(spread=spread))
-            errors[spread].append(abs(yaw_deg(m.R) - yaw_deg(R)))
+    that keeps its place ahead of the camera (a cyclist at 8 m; bench/motion.py's scenes,
+    8 of them): on every feature the robust fit can take the cluster for the scene and trade
+    yaw for a sideways translation (the failure on kitti/raw_0005); bucketed, the static
+    scene decides."""
+    scenes = load_bench("motion").cluster_errors
+    errors = {spread: scenes(MotionConfig(spread=spread), scenes=8, seeds=1)
+              for spread in ("all", "bucket")}
     assert max(errors["all"]) > 0.5  # the paper's choice (every feature) is tipped
     assert max(errors["bucket"]) < 0.15
 

@@ -154,9 +154,16 @@ def test_slerp_matches_scipy_including_half_turns():
             np.testing.assert_allclose(slerp(R[k], R[k + 1], a), ref, atol=1e-12)
 
 
-def test_batch_quaternions_match_the_single_conversion():
-    """rots_to_quats takes each of Shepperd's four branches as rot_to_quat does."""
+def test_quaternions_of_every_branch_match_scipy():
+    """rots_to_quats (and rot_to_quat) through each of Shepperd's four branches (largest w,
+    x, y, z) give scipy's quaternion, sign chosen so that qw >= 0."""
+    from scipy.spatial.transform import Rotation
+
     R = np.array([rotvec_to_rot(v) for v in ([0.1, 0.2, 0.3], [3.0, 0.1, 0.0],
                                              [0.0, 3.0, 0.1], [0.1, 0.0, 3.0])]
                  + [rotvec_to_rot(v) for v in np.random.default_rng(4).normal(0, 2, (30, 3))])
-    np.testing.assert_allclose(rots_to_quats(R), [rot_to_quat(r) for r in R], atol=1e-14)
+    want = Rotation.from_matrix(R).as_quat()
+    want[want[:, 3] < 0] *= -1
+    np.testing.assert_allclose(rots_to_quats(R), want, atol=1e-12)
+    for r, w in zip(R, want):
+        np.testing.assert_allclose(rot_to_quat(r), w, atol=1e-12)

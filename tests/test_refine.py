@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.optimize import least_squares
 
-from dashvo.motion.refine import _direction, _huber_cost, refine_pose, sampson_residuals
+from dashvo.motion.refine import _direction, _huber_cost, _skew, refine_pose, sampson_residuals
 from dashvo.trajectory.poses import rot_to_rotvec, rotation_angle_deg, rotvec_to_rot
 
 K = np.array([[700.0, 0.0, 400.0], [0.0, 700.0, 225.0], [0.0, 0.0, 1.0]])
@@ -60,9 +60,8 @@ def test_refinement_reaches_the_minimum_scipy_found(seed):
     h1 = np.c_[x1, np.ones(len(x1))] @ Kinv.T
 
     def residual(p):
-        tx = _direction(p[3], p[4])
-        S = np.array([[0, -tx[2], tx[1]], [tx[2], 0, -tx[0]], [-tx[1], tx[0], 0]])
-        return sampson_residuals(S @ rotvec_to_rot(p[:3]), h0, h1) * K[0, 0]
+        E = _skew(_direction(p[3], p[4])) @ rotvec_to_rot(p[:3])
+        return sampson_residuals(E, h0, h1) * K[0, 0]
 
     p0 = np.r_[rot_to_rotvec(R0), np.arcsin(t0[1]), np.arctan2(t0[0], t0[2])]
     sol = least_squares(residual, p0, loss="huber", f_scale=1.0, method="trf", max_nfev=50,

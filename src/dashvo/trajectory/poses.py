@@ -34,23 +34,7 @@ def rotation_angle_deg(R: np.ndarray) -> float:
 
 def rot_to_quat(R: np.ndarray) -> np.ndarray:
     """Rotation matrix (3, 3) -> unit quaternion (qx, qy, qz, qw) with qw >= 0."""
-    m = np.asarray(R, dtype=np.float64)
-    tr = m[0, 0] + m[1, 1] + m[2, 2]
-    if tr > 0:
-        s = 2.0 * math.sqrt(tr + 1.0)
-        c = [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s]
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
-        c = [0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s]
-    elif m[1, 1] > m[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
-        c = [(m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s]
-    else:
-        s = 2.0 * math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
-        c = [(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s, (m[1, 0] - m[0, 1]) / s]
-    q = np.array(c)
-    q /= np.linalg.norm(q)
-    return -q if q[3] < 0 else q
+    return rots_to_quats(R)[0]
 
 
 def quat_to_rot(q: np.ndarray) -> np.ndarray:
@@ -100,8 +84,9 @@ def rot_to_rotvec(R: np.ndarray) -> np.ndarray:
 
 
 def rots_to_quats(R: np.ndarray) -> np.ndarray:
-    """Rotation matrices (N, 3, 3) -> unit quaternions (N, 4) (qx, qy, qz, qw), qw >= 0; each
-    from the largest of its four candidate components (Shepperd's method), as `rot_to_quat`."""
+    """Rotation matrices (N, 3, 3) (or one, (3, 3)) -> unit quaternions (N, 4) (qx, qy, qz,
+    qw), qw >= 0; each from the largest of its four candidate components (Shepperd's
+    method)."""
     m = np.asarray(R, dtype=np.float64).reshape(-1, 3, 3)
     d0, d1, d2 = m[:, 0, 0], m[:, 1, 1], m[:, 2, 2]
     tr = d0 + d1 + d2
