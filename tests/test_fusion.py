@@ -167,10 +167,11 @@ def raw_0005(data_dir):
 
 def test_raw_0005_fused_beats_gps_alone_and_vo_alone(raw_0005):
     """bench/fusion.py's figures, seeds 0-5 (2.5 m RMS, 1 Hz, a 4 s dropout). Measured
-    (se3 ATE, m): GPS alone 1.30-3.24, VO alone 1.10, fused 0.35-0.60 (seeds 0-9: 0.35-1.20,
-    seed 8 above the VO alone); in the dropout GPS 0.50-1.86, VO 0.64-0.71, fused
-    0.35-0.43. Bounds: each seed below both, overall and in the dropout (the closest:
-    0.60 against 1.10 m, 0.43 against 0.64 m); the mean below 0.7 of either."""
+    (se3 ATE, m): GPS alone 1.30-3.24, VO alone 0.68, fused 0.38-0.52; in the dropout GPS
+    0.50-1.86, VO 0.51-0.55, fused 0.37-0.44. Bounds: each seed below both, overall and in
+    the dropout (the closest: 0.52 against 0.68 m, 0.44 against 0.51 m); the mean below 0.7
+    of either overall, and in the dropout below 0.45 m and below the VO's (the VO alone got
+    there from 0.64-0.71 m, and through a dropout the fused track is the VO's)."""
     drive, truth, (t, p, R, speed, unit) = raw_0005
     assert unit == "m"
     rows = []
@@ -190,7 +191,8 @@ def test_raw_0005_fused_beats_gps_alone_and_vo_alone(raw_0005):
     assert np.all(a[:, 2] < a[:, 0]) and np.all(a[:, 5] < a[:, 3])
     assert np.all(a[:, 2] < a[:, 1]) and np.all(a[:, 5] < a[:, 4])
     m = a.mean(axis=0)
-    assert m[2] < 0.7 * min(m[0], m[1]) and m[5] < 0.7 * min(m[3], m[4])
+    assert m[2] < 0.7 * min(m[0], m[1])
+    assert m[5] < 0.45 and m[5] < 0.7 * m[3] and m[5] < m[4]
     assert m[7] < m[6]  # on the map too (no alignment): measured 1.6 against 3.0 m
 
 

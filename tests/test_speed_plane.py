@@ -6,6 +6,8 @@ import math
 import numpy as np
 import pytest
 
+from dashvo.camera.model import CameraModel
+from dashvo.speed.config import SpeedConfig
 from dashvo.speed.plane import (
     corridor_mask,
     ground_normal,
@@ -15,7 +17,10 @@ from dashvo.speed.plane import (
     point_lengths,
     robust_length,
     tangent_basis,
+    tilted_pitch,
 )
+from dashvo.speed.road_scale import RoadPlaneScale
+from dashvo.speed.window import RoadCorrespondences, WindowPrior
 from dashvo.trajectory.poses import rotvec_to_rot
 
 F = 700.0  # px
@@ -126,3 +131,60 @@ def test_corridor_is_in_camera_heights():
                                   [True, False, False, False])
     np.testing.assert_array_equal(corridor_mask(pts, n, 1.7, 2.0, 30.0),
                                   corridor_mask(pts, n, 1.0, 2.0, 30.0))
+
+
+def test_tilted_pitch_weighs_the_points_against_the_prior():
+    info = np.diag([4e6, 1e6])  # 1/rad^2, pitch and roll
+    delta = np.array([0.004, 0.0])
+    s = math.radians(0.25)
+    data = info[0, 0] / 0.5
+    got = tilted_pitch(delta, info, 0.5, s)
+    assert got == pytest.approx(data * 0.004 / (data + 1 / s**2))
+    assert 0 < got < 0.004
+    # points that say nothing, or a prior of no tilt, leave the normal as it is
+    assert tilted_pitch(delta, np.zeros((2, 2)), 0.5, s) == 0.0
+    assert tilted_pitch(delta, info, math.inf, s) == 0.0
+    assert tilted_pitch(delta, info, 0.5, 0.0) == 0.0
+    # a loose prior takes the points' pitch with the roll held where it is
+    coupled = np.array([[4e6, 1e6], [1e6, 1e6]])
+    loose = tilted_pitch(np.array([0.004, 0.002]), coupled, 1e-6, 1.0)
+    assert loose == pytest.approx(0.004 + 0.25 * 0.002, rel=1e-6)
+
+
+def _window(road_tilt_deg: float, travel_pitch_deg: float = 1.0, road_pitch_deg: float = 1.6):
+    """One window's length (true 1.2 m) from 150 road points on a road pitched
+    `road_pitch_deg` while the direction of travel says `travel_pitch_deg`."""
+    cam = CameraModel(np.array([[F, 0, 620.0], [0, F, 190.0], [0, 0, 1]]), 1240, 376)
+    cfg = SpeedConfig(enabled=True)
+    cfg.plane.min_texture_along = 0.0  # synthetic points have no image texture
+    cfg.plane.road_tilt_deg = road_tilt_deg
+    scale = RoadPlaneScale(cam, cfg, camera_height=1.65)
+    rng = np.random.default_rng(5)
+    n_road = ground_normal(math.radians(road_pitch_deg))
+    n_travel = ground_normal(math.radians(travel_pitch_deg))
+    c = np.cross(np.array([1.0, 0.0, 0.0]), n_travel)  # forward, along the travel's road
+    R = rotvec_to_rot(np.radians([0.05, 0.4, 0.0]))
+    x1, x2 = _scene(rng, n_road, 1.65, R, -R @ c, 1.2, count=150, noise_px=0.2,
+                    ahead=(5.0, 25.0))
+    px1, px2 = (x1 @ cam.K.T)[:, :2], (x2 @ cam.K.T)[:, :2]
+    empty = np.zeros((0, 2), np.float32)
+    road = RoadCorrespondences(empty, empty, np.zeros((0, 3), np.float32),
+                               np.zeros((150, 3), np.float32))
+    w = scale.measure(R.T, c, True, False, road, px1, px2, WindowPrior(n_travel, np.eye(3)),
+                      0.0, 0.1)
+    return w
+
+
+def test_a_window_pitches_its_normal_to_the_road_it_sees():
+    """The road ahead pitched 0.6 deg away from the direction of travel (a changing slope, or
+    the essential matrix's direction off): the normal of the direction of travel alone reads
+    the length several % off; the window's own points pitch it most of the way back."""
+    fixed, tilted = _window(0.0), _window(0.25)
+    assert abs(fixed.length / 1.2 - 1) > 0.04
+    assert abs(tilted.length / 1.2 - 1) < 0.4 * abs(fixed.length / 1.2 - 1)
+    assert fixed.pitch_deg == pytest.approx(1.0, abs=1e-6)
+    assert 1.0 < tilted.pitch_deg < 1.6
+    # a road along the direction of travel keeps its normal and its length
+    same = _window(0.25, road_pitch_deg=1.0)
+    assert same.length == pytest.approx(1.2, rel=0.01)
+    assert same.pitch_deg == pytest.approx(1.0, abs=0.05)

@@ -103,6 +103,12 @@ class PlaneScaleConfig:
     normal_sigma_deg: float = 2.0  # prior uncertainty of the first normal
     normal_drift_deg: float = 0.3  # random walk of the normal, deg per sqrt(s)
     normal_gate: float = 3.0  # observations further off (standard deviations) are not used
+    # How far (deg, one standard deviation) the road a window sees ahead may pitch away from
+    # the normal above, before its length is taken: each window's road points pitch its
+    # normal within this. The road ahead need not run along the direction of travel (a
+    # vertical curve of 2 % over 50 m tilts the road 10 m ahead by ~0.25 deg), and that
+    # direction comes from the essential matrix, with its own error (0: the normal above).
+    road_tilt_deg: float = 0.25
     # Image regions that stay still while the road flows past (the own hood, dashboard, a
     # timestamp) stop giving road points once they are seen to (speed.mask_path overrides).
     still_mask: bool = True

@@ -254,6 +254,20 @@ def normal_information(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, T: np.ndar
     return delta, Haa, var
 
 
+def tilted_pitch(delta: np.ndarray, information: np.ndarray, var: float,
+                 sigma: float) -> float:
+    """The pitch tilt (rad) of one window's road normal given what its road points say
+    (`normal_information`: `delta` (2,), `information` (2, 2), `var`) and a prior of zero
+    tilt with standard deviation `sigma` (rad); the roll stays as it is. The points' best
+    pitch with the roll held, shrunk towards the prior by the two precisions."""
+    if not (np.isfinite(var) and var > 0 and sigma > 0 and np.all(np.isfinite(delta))
+            and np.all(np.isfinite(information)) and information[0, 0] > 0):
+        return 0.0
+    data = information[0, 0] / var
+    pitch = float(delta[0] + information[0, 1] / information[0, 0] * delta[1])
+    return data * pitch / (data + 1.0 / (sigma * sigma))
+
+
 def tangent_basis(n: np.ndarray) -> np.ndarray:
     """(3, 2) unit directions perpendicular to the normal `n`: the first tilts it in the
     camera's y-z plane (pitch), the second towards x (roll)."""

@@ -45,6 +45,7 @@ from dashvo.speed.plane import (
     robust_length,
     robust_translation,
     tangent_basis,
+    tilted_pitch,
 )
 from dashvo.speed.region import polygon_mask
 from dashvo.speed.road_flow import RoadFlow, structure_tensors, texture_along
@@ -179,12 +180,18 @@ class RoadPlaneScale:
         if not est.ok:
             return WindowScale(t0, t1, math.nan, math.inf, len(x1), 0, WindowFlag.NO_FIT,
                                pitch_deg, roll_deg, direction=c)
-        sigma = math.hypot(sigma0, self.cfg.fusion.min_sigma * abs(length))
         inl1, inl2 = x1m[est.mask], x2m[est.mask]
         basis = tangent_basis(n)
         delta, info, var = normal_information(inl1, inl2, R, T, n, self.h, self.f, basis,
                                               free=free)
         n_obs = n + basis @ delta
+        normal_obs = (n_obs / np.linalg.norm(n_obs), basis, info, var)
+        if isinstance(est, PlaneLength) and p.road_tilt_deg > 0:
+            est, n = self._tilted(est, n, basis, delta, info, var, x1m, x2m, R, t, thr,
+                                  math.radians(p.road_tilt_deg))
+            length, sigma0, T = est.length, est.sigma, est.length * t
+            pitch_deg, roll_deg = (math.degrees(a) for a in normal_angles(n))
+        sigma = math.hypot(sigma0, self.cfg.fusion.min_sigma * abs(length))
         still_xy = np.zeros((0, 2))
         moving_xy = np.zeros((0, 2))
         if xy is not None:
@@ -201,7 +208,7 @@ class RoadPlaneScale:
             moving_xy = xy[agree]
         return WindowScale(t0, t1, length, sigma, len(x1), est.inliers, WindowFlag.OK,
                            pitch_deg, roll_deg, est.rms_px, motion=(R, T, n),
-                           normal_obs=(n_obs / np.linalg.norm(n_obs), basis, info, var),
+                           normal_obs=normal_obs,
                            still_xy=still_xy, moving_xy=moving_xy, direction=c)
 
     def accept(self, w: WindowScale, prior: WindowPrior) -> FusedSpeed:
@@ -331,6 +338,33 @@ class RoadPlaneScale:
         return not self.unit_free and self.measured
 
     # -- internals ------------------------------------------------------------------------
+
+    def _tilted(self, est: PlaneLength, n: np.ndarray, basis: np.ndarray,
+                delta: np.ndarray, info: np.ndarray, var: float, x1: np.ndarray,
+                x2: np.ndarray, R: np.ndarray, t: np.ndarray, thr: np.ndarray,
+                sigma: float) -> tuple[PlaneLength, np.ndarray]:
+        """The window's length along `t` with its normal pitched by what its own road points
+        say (`delta`, `info`, `var` at `n`, from `normal_information`), within `sigma` (rad)
+        of `n`: the road ahead need not run along the direction of travel the essential
+        matrix gives (a slope that changes, that direction's own error). Returns the length
+        and the normal used; `est` and `n` where the points cannot say."""
+        best, n_used, d_n = est, n, delta
+        for _ in range(2):
+            pitch = tilted_pitch(d_n, info, var, sigma)
+            n_new = n + basis[:, 0] * pitch
+            n_new /= np.linalg.norm(n_new)
+            trial = robust_length(x1, x2, R, t, n_new, self.h, self.f, thr,
+                                  min_inliers=self.pcfg.min_inliers,
+                                  allow_reverse=self.cfg.allow_reverse)
+            if not trial.ok:
+                break
+            best, n_used = trial, n_new
+            d_new, info, var = normal_information(x1[trial.mask], x2[trial.mask], R,
+                                                  trial.length * t, n_new, self.h, self.f,
+                                                  basis, free=t)
+            # what the points say, again relative to n (the prior's centre)
+            d_n = d_new + np.array([pitch, 0.0])
+        return best, n_used
 
     def _predict_from(self, w: WindowScale) -> None:
         """Predict the road points' next moves from this window's road motion (constant
