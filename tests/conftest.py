@@ -21,6 +21,7 @@ import contextlib
 import importlib.util
 import math
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -240,3 +241,10 @@ def load_bench(name: str):
     sys.modules[spec.name] = module  # dataclasses look their module up
     spec.loader.exec_module(module)
     return module
+
+
+def sigint_as_in_a_terminal() -> None:
+    """preexec_fn for a child sent Ctrl-C's SIGINT by a test: the default action, as a
+    terminal's foreground process has it (a shell's background job, and so a test run started
+    as one, inherits SIGINT ignored, and Python then installs no KeyboardInterrupt)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)

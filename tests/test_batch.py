@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import sigint_as_in_a_terminal
 
 from dashvo.batch.inputs import find_inputs, read_list, run_names
 from dashvo.batch.job import RunFlags
@@ -111,7 +112,7 @@ def _start_batch(inputs, out, workers: str) -> subprocess.Popen:
         [sys.executable, "-m", "dashvo.cli.main", "batch", *map(str, inputs), "--out",
          str(out), "--max-frames", FRAMES, "--workers", workers, "-q"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
-        start_new_session=True)
+        start_new_session=True, preexec_fn=sigint_as_in_a_terminal)
 
 
 def _wait_until(check, proc: subprocess.Popen, timeout: float = 120.0) -> None:

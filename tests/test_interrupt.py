@@ -9,11 +9,14 @@ import subprocess
 import sys
 import time
 
+from conftest import sigint_as_in_a_terminal
+
 
 def _start(*args: str) -> subprocess.Popen:
     env = dict(os.environ, MPLBACKEND="Agg")
     return subprocess.Popen([sys.executable, "-m", "dashvo.cli.main", *args],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                            preexec_fn=sigint_as_in_a_terminal)
 
 
 def _wait_for(proc: subprocess.Popen, text: str, timeout: float = 60.0) -> None:
