@@ -3,8 +3,8 @@ drive. The VO loses those windows; with `motion.carry_through_gaps` (default) th
 moves on along its last direction at the held speed, without it the pose stands still.
 
 Measured (snippet_a, frames 20-29 black, metric at 1.65 m): path +0.1 % and rigid ATE
-0.09 m carried, against -23.8 % and 6.61 m standing; seq00_200 frames 30-49: -0.4 % and
-0.65 m against -14.4 % and 7.81 m (README, `dashvo run`)."""
+0.07 m carried, against -24.1 % and 6.60 m standing; seq00_200 frames 30-49: -2.5 % and
+0.68 m against -16.6 % and 8.11 m (README, `dashvo run`)."""
 
 from __future__ import annotations
 
