@@ -3,7 +3,7 @@ gyro (warning, the VO alone, the same trajectory). Skips without DASHVO_DATA.
 
 Measured (README, "How well it works"; `dashvo run ... --gps auto --fov 90`, max-heromode):
 heading RMS against CORI x IORI 1.10 deg VO only, 0.025 deg with the gyro (partly circular:
-CORI is GoPro's own fusion of the same gyro); GPS RMS 0.1889 -> 0.1886 m. The bounds below
+CORI is GoPro's own fusion of the same gyro); GPS RMS 0.165 -> 0.171 m. The bounds below
 leave room for other machines' floating point, not for a regression: the heading must stay
 under a quarter of the VO's own and the GPS RMS within 5 % of the VO's.
 """

@@ -132,8 +132,8 @@ def test_unit_free_run_follows_a_car_that_slows_down(data_dir, tmp_path):
 
 def test_gopro_walk_speed_follows_gps(data_dir, tmp_path):
     """A walker's speed barely changes (GPS 1.0-1.4 m/s); the road-plane speed follows it at
-    r = 0.57 (the issue asks 0.8; see docs/scale.md), its scale is a plausible chest
-    height."""
+    r = 0.48 (0.57 before the road-informed normal; the issue asks 0.8; see docs/scale.md),
+    its scale is a plausible chest height."""
     s = _run(tmp_path / "gp", data_dir / "gopro/max-heromode.mp4", "--gps", "auto")
     gps = s["gps"]
     assert gps["speed_corr"] > 0.4 and gps["n_speed"] > 250
