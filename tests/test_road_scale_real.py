@@ -15,6 +15,7 @@ import shutil
 import cv2
 import numpy as np
 import pytest
+from conftest import load_bench
 
 from dashvo.cli.main import main
 from dashvo.speed.io import read_speed_csv
@@ -83,25 +84,23 @@ def test_raw_0005_speed_against_oxts(metric, data_dir):
     assert abs(length / ref_length - 1) < 0.03
 
 
-def _sim3_ate(positions, gt):
-    """RMS (same unit as `gt`) of `positions` (N, 3) after a similarity fit to `gt` (N, 3)."""
+def _sim3_fit(positions, gt):
+    """(RMS in the unit of `gt`, scale) of `positions` (N, 3) after a similarity fit to `gt`."""
     al = umeyama(positions, gt, with_scale=True)
-    return float(np.sqrt((np.linalg.norm(al.apply(positions) - gt, axis=1) ** 2).mean()))
+    return float(np.sqrt((np.linalg.norm(al.apply(positions) - gt, axis=1) ** 2).mean())), al.s
 
 
 def test_snippet_unit_free_ate_below_the_classic_peer(data_dir, tmp_path):
     """The issue's bound: a unit-free run's sim3 ATE below the classic FAST + KLT + five-point
     peer's (bench/peer.py, run here). Measured 0.137 % of the path against the peer's
     0.188 % (seeds 1-4 of the robust fit: 0.13, 0.09, 0.20, 0.14 %)."""
-    from conftest import load_bench
-
     drive = data_dir / "kitti/snippet_a"
     _run(tmp_path / "uf", drive)
     mine = np.loadtxt(tmp_path / "uf" / "trajectory.tum")[:, 1:4]
     peer = load_bench("peer").run_peer(drive).poses[:, :3, 3]
     gt = _gt(data_dir, "snippet_a")[:, :, 3]
     assert len(mine) == len(peer) == len(gt)
-    assert _sim3_ate(mine, gt) < _sim3_ate(peer, gt)
+    assert _sim3_fit(mine, gt)[0] < _sim3_fit(peer, gt)[0]
 
 
 @pytest.mark.parametrize("drive", ["snippet_a", "seq00_200", "raw_0005"])
@@ -122,12 +121,11 @@ def test_unit_free_run_follows_a_car_that_slows_down(data_dir, tmp_path):
     assert s["unit"] == "unit-free" and s["speed"]["unit_free"]
     tum = np.loadtxt(tmp_path / "uf" / "trajectory.tum")
     gt = _gt(data_dir, "seq00_200")[:, :, 3]
-    al = umeyama(tum[:, 1:4], gt, with_scale=True)
-    rms = np.sqrt((np.linalg.norm(al.apply(tum[:, 1:4]) - gt, axis=1) ** 2).mean())
+    rms, scale = _sim3_fit(tum[:, 1:4], gt)
     length = np.linalg.norm(np.diff(gt, axis=0), axis=1).sum()
     assert rms < 0.01 * length
     # the implied camera height (metres per camera height) is the KITTI car's, within 3 %
-    assert al.s == pytest.approx(KITTI_HEIGHT, rel=0.03)
+    assert scale == pytest.approx(KITTI_HEIGHT, rel=0.03)
 
 
 def test_gopro_walk_speed_follows_gps(data_dir, tmp_path):

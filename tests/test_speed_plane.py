@@ -137,10 +137,10 @@ def test_tilted_pitch_weighs_the_points_against_the_prior():
     info = np.diag([4e6, 1e6])  # 1/rad^2, pitch and roll
     delta = np.array([0.004, 0.0])
     s = math.radians(0.25)
-    data = info[0, 0] / 0.5
-    got = tilted_pitch(delta, info, 0.5, s)
-    assert got == pytest.approx(data * 0.004 / (data + 1 / s**2))
-    assert 0 < got < 0.004
+    # points as sure of their pitch as the prior (precision info / var = 1 / s^2): halfway
+    assert tilted_pitch(delta, info, info[0, 0] * s**2, s) == pytest.approx(0.002)
+    got = tilted_pitch(delta, info, 0.5, s)  # surer points: most of the way to theirs
+    assert 0.002 < got < 0.004
     # points that say nothing, or a prior of no tilt, leave the normal as it is
     assert tilted_pitch(delta, np.zeros((2, 2)), 0.5, s) == 0.0
     assert tilted_pitch(delta, info, math.inf, s) == 0.0

@@ -187,8 +187,7 @@ class RoadPlaneScale:
         n_obs = n + basis @ delta
         normal_obs = (n_obs / np.linalg.norm(n_obs), basis, info, var)
         if isinstance(est, PlaneLength) and p.road_tilt_deg > 0:
-            est, n = self._tilted(est, n, basis, delta, info, var, x1m, x2m, R, t, thr,
-                                  math.radians(p.road_tilt_deg))
+            est, n = self._tilted(est, n, basis, delta, info, var, x1m, x2m, R, t, thr)
             length, sigma0, T = est.length, est.sigma, est.length * t
             pitch_deg, roll_deg = (math.degrees(a) for a in normal_angles(n))
         sigma = math.hypot(sigma0, self.cfg.fusion.min_sigma * abs(length))
@@ -342,14 +341,15 @@ class RoadPlaneScale:
     def _tilted(self, est: PlaneLength, n: np.ndarray, basis: np.ndarray,
                 delta: np.ndarray, info: np.ndarray, var: float, x1: np.ndarray,
                 x2: np.ndarray, R: np.ndarray, t: np.ndarray, thr: np.ndarray,
-                sigma: float) -> tuple[PlaneLength, np.ndarray]:
+                rounds: int = 2) -> tuple[PlaneLength, np.ndarray]:
         """The window's length along `t` with its normal pitched by what its own road points
-        say (`delta`, `info`, `var` at `n`, from `normal_information`), within `sigma` (rad)
-        of `n`: the road ahead need not run along the direction of travel the essential
-        matrix gives (a slope that changes, that direction's own error). Returns the length
-        and the normal used; `est` and `n` where the points cannot say."""
+        say (`delta`, `info`, `var` at `n`, from `normal_information`), within
+        `road_tilt_deg` of `n`: the road ahead need not run along the direction of travel
+        the essential matrix gives (a slope that changes, that direction's own error).
+        Returns the length and the normal used; `est` and `n` where the points cannot say."""
+        sigma = math.radians(self.pcfg.road_tilt_deg)
         best, n_used, d_n = est, n, delta
-        for _ in range(2):
+        for k in range(rounds):
             pitch = tilted_pitch(d_n, info, var, sigma)
             n_new = n + basis[:, 0] * pitch
             n_new /= np.linalg.norm(n_new)
@@ -359,11 +359,11 @@ class RoadPlaneScale:
             if not trial.ok:
                 break
             best, n_used = trial, n_new
-            d_new, info, var = normal_information(x1[trial.mask], x2[trial.mask], R,
-                                                  trial.length * t, n_new, self.h, self.f,
-                                                  basis, free=t)
-            # what the points say, again relative to n (the prior's centre)
-            d_n = d_new + np.array([pitch, 0.0])
+            if k + 1 < rounds:  # what the points say, again relative to n (the prior's centre)
+                d_new, info, var = normal_information(x1[trial.mask], x2[trial.mask], R,
+                                                      trial.length * t, n_new, self.h,
+                                                      self.f, basis, free=t)
+                d_n = d_new + np.array([pitch, 0.0])
         return best, n_used
 
     def _predict_from(self, w: WindowScale) -> None:
