@@ -110,6 +110,35 @@ def test_session_finds_the_offset_and_keeps_the_known_mapping():
     assert s.warnings == []
 
 
+def walk(t: np.ndarray) -> np.ndarray:
+    """(M, 3) rad/s: a walker's camera, yawing left on one step and right on the next (a
+    stride of 1 s), bobbing in pitch with every step, and rolling slowly."""
+    return np.c_[0.1 * np.sin(4 * math.pi * t), 0.4 * np.sin(2 * math.pi * t),
+                 0.02 * np.sin(0.5 * t)]
+
+
+def test_the_offset_search_is_not_fooled_by_a_walkers_steps():
+    """Half a stride away the window rotations have the same magnitudes but the opposite
+    yaw: the magnitudes correlate there about as well as at the true offset, the mapped
+    vectors do not. The session searches with the vectors and keeps the true offset."""
+    from dashvo.motion.prior_motion import _best_offset
+
+    g = gyro(rates=walk)
+    t0, t1 = windows()
+    Rs = fake_vo(RotationPrior(g), t0, t1, noise_deg=0.05)
+    rv = np.array([rot_to_rotvec(R) for R in Rs])
+    prior = RotationPrior(g)
+    half = np.array([0.0, 0.5])
+    _, mag_corr, _ = _best_offset(prior, t0, t1, half[1:], rv, None)
+    _, vec_corr, vec_here = _best_offset(prior, t0, t1, half[1:], rv, prior.mapping)
+    assert mag_corr > 0.9 and vec_corr < 0.0 and vec_here > 0.99
+    off, corr, _ = _best_offset(prior, t0, t1, np.linspace(-0.5, 0.5, 201), rv, prior.mapping)
+    assert off == pytest.approx(0.0, abs=0.011) and corr > 0.99
+    s = GyroPriorSession(RotationPrior(g), ImuConfig(bias=False))
+    run_session(s, t0, t1, Rs)
+    assert s.checks.checks >= 1 and s.prior.offset == pytest.approx(0.0, abs=0.011)
+
+
 def test_session_fits_another_mapping_and_drops_a_gyro_that_explains_nothing():
     g = gyro()
     t0, t1 = windows()

@@ -275,26 +275,28 @@ class GyroPriorSession:
         t0, t1 = np.array(self._t0), np.array(self._t1)
         rv_vo = np.array(self._rv)
         self.checks.checks += 1
-        mag = np.linalg.norm(rv_vo, axis=1)
-        best_corr, best_off = -math.inf, prior.offset
-        if cfg.offset_search_s > 0 and np.std(mag) > 0:
+        if cfg.offset_search_s > 0:
             n = int(round(cfg.offset_search_s / cfg.offset_step_s))
-            for off in np.linspace(-n * cfg.offset_step_s, n * cfg.offset_step_s, 2 * n + 1):
-                m = np.linalg.norm(prior.rotvecs(t0, t1, offset=off), axis=1)
-                if np.std(m) == 0:
-                    continue
-                corr = float(np.corrcoef(m, mag)[0, 1])
-                if corr > best_corr:
-                    best_corr, best_off = corr, float(off)
-            self.checks.offset_peak_s = best_off
-            here = np.linalg.norm(prior.rotvecs(t0, t1), axis=1)
-            r_here = float(np.corrcoef(here, mag)[0, 1]) if np.std(here) > 0 else 0.0
-            # move only to a peak that explains clearly more: a flat top is noise
-            gain = 1.0 - (1.0 - best_corr ** 2) / max(1.0 - r_here ** 2, 1e-12)
-            if best_corr >= cfg.min_offset_corr and gain >= cfg.min_offset_gain:
-                prior.offset = best_off
-                r_here = best_corr
-            self.checks.offset_corr = r_here
+            offsets = np.linspace(-n * cfg.offset_step_s, n * cfg.offset_step_s, 2 * n + 1)
+            # With a mapping known (the camera's own, or one an earlier check confirmed) the
+            # window rotations are compared as signed vectors through it: their magnitudes
+            # alone cannot tell a turn from its mirror image and correlate almost as well half
+            # a second away on a walk (max-heromode.mp4: 0.98 at -0.22 s against 0.95 at 0,
+            # where the vectors peak at 0 and fall to 0.7 by 0.1 s). The magnitudes, which
+            # need no mapping, until one is known.
+            known = (np.array_equal(prior.mapping, np.eye(3))
+                     or (self.checks.mapping_cos or 0.0) >= cfg.min_mapping_cos)
+            found = _best_offset(prior, t0, t1, offsets, rv_vo,
+                                 prior.mapping if known else None)
+            if found is not None:
+                best_off, best_corr, r_here = found
+                self.checks.offset_peak_s = best_off
+                # move only to a peak that explains clearly more: a flat top is noise
+                gain = 1.0 - (1.0 - best_corr ** 2) / max(1.0 - r_here ** 2, 1e-12)
+                if best_corr >= cfg.min_offset_corr and gain >= cfg.min_offset_gain:
+                    prior.offset = best_off
+                    r_here = best_corr
+                self.checks.offset_corr = r_here
         rv_p = prior.rotvecs(t0, t1)
         cos = _cosine(rv_vo, rv_p @ prior.mapping.T)
         self.checks.mapping_cos = cos
@@ -318,6 +320,34 @@ class GyroPriorSession:
         return ImuPriorReport(
             self.prior.frame.value, use.value, self.prior.mapping.copy(), self.prior.offset,
             self.prior.gyro_lag, self.bias, dict(self.windows), self.checks, self.dropped)
+
+
+def _best_offset(prior: RotationPrior, t0: np.ndarray, t1: np.ndarray, offsets: np.ndarray,
+                 rv_vo: np.ndarray, mapping: np.ndarray | None
+                 ) -> tuple[float, float, float] | None:
+    """(offset s, its correlation, the correlation at the offset in force) of the offset
+    among `offsets` at which the prior's window rotations correlate best with the VO's
+    `rv_vo` (K, 3): the mapped rotation vectors' components when `mapping` (3, 3) is given,
+    else the rotation magnitudes. None when either side does not vary."""
+    def series(rv: np.ndarray) -> np.ndarray:
+        return np.linalg.norm(rv, axis=1) if mapping is None else (rv @ mapping.T).ravel()
+
+    vo = series(rv_vo)
+    if np.std(vo) == 0:
+        return None
+    best_corr, best_off = -math.inf, prior.offset
+    for off in offsets:
+        m = series(prior.rotvecs(t0, t1, offset=float(off)))
+        if np.std(m) == 0:
+            continue
+        corr = float(np.corrcoef(m, vo)[0, 1])
+        if corr > best_corr:
+            best_corr, best_off = corr, float(off)
+    if not math.isfinite(best_corr):
+        return None
+    here = series(prior.rotvecs(t0, t1))
+    r_here = float(np.corrcoef(here, vo)[0, 1]) if np.std(here) > 0 else 0.0
+    return best_off, best_corr, r_here
 
 
 def _cosine(a: np.ndarray, b: np.ndarray) -> float:
