@@ -214,6 +214,13 @@ class Speedometer:
         if not -60.0 < pitch_deg < 60.0:
             raise ConfigError(f"camera pitch must be between -60 and 60 degrees, not {pitch_deg}")
         self._move_horizon(float(pitch_deg))
+        # Speeds measured with the old horizon are not speeds under this one: predicted from,
+        # they send every point's search astray, and with every point lost the speed is never
+        # measured again (the final pass recomputes them all with this horizon).
+        self._last_speed = float("nan")
+        self._smoother = CausalMovingAverage(self.cfg.smooth_seconds)
+        for p in self._points:
+            p.speed = float("nan")
         self.horizon_source = f"camera pitch {pitch_deg:.2f} deg from {source}"
         return True
 
