@@ -124,18 +124,21 @@ class MosseBank:
                     np.empty((0, s, s // 2 + 1), np.complex64))
         H = divide_by_real(self.A[slots], self.B[slots])
         total = np.zeros((n, 2), np.float32)
-        for i in range(max(1, iterations)):
+        rounds = max(1, iterations)
+        for i in range(rounds):
             F = self._spectra(image, centres + total)
             resp = sfft.irfft2(F * H, s=(s, s), workers=1).astype(np.float32, copy=False)
-            step, psr = self._peak(resp)
+            last = i == rounds - 1
+            step, psr = self._peak(resp, with_psr=last)
             total += step
-            if i > 0:
+            if last and i > 0:
                 # A real peak stays put when re-centred on; one that jumps is noise.
                 psr[np.abs(step).max(axis=1) > 1.0] = 0.0
         return total, psr, F
 
-    def _peak(self, resp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Sub-pixel peak offset from the patch centre (N, 2) and PSR (N,) of responses."""
+    def _peak(self, resp: np.ndarray, with_psr: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """Sub-pixel peak offset from the patch centre (N, 2) and PSR (N,) of responses (the
+        PSR only `with_psr`: an iteration before the last needs the peak alone)."""
         n, s, _ = resp.shape
         flat = resp.reshape(n, -1)
         idx = flat.argmax(axis=1)
@@ -152,6 +155,8 @@ class MosseBank:
         dy = np.clip(parabola(resp[rows, (py - 1) % s, px], peak, resp[rows, (py + 1) % s, px]),
                      -0.5, 0.5)
         shift = np.stack([px + dx - s // 2, py + dy - s // 2], axis=1).astype(np.float32)
+        if not with_psr:
+            return shift, np.empty(0, np.float32)
         return shift, self._psr(resp, py, px, peak)
 
     @staticmethod

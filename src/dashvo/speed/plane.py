@@ -109,14 +109,24 @@ def reprojection_residuals(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, t: np.
                            f: float) -> np.ndarray:
     """Pixel distance (N,) between `x2` and where the road point of `x1` moves for length
     `lam`; `lam` (K,) gives (K, N). NaN for points that are not on the road's side."""
-    P = plane_points(x1, n, h) @ R.T
+    return _residuals(plane_points(x1, n, h) @ R.T, x2, t, lam, f)
+
+
+def _residuals(P: np.ndarray, x2: np.ndarray, t: np.ndarray, lam: float | np.ndarray,
+               f: float) -> np.ndarray:
+    """`reprojection_residuals` for the rotated road points `P = R X1` (N, 3)."""
     lam_arr = np.asarray(lam, dtype=np.float64)
+    if lam_arr.ndim == 0:
+        Q = P + float(lam_arr) * t
+        with np.errstate(divide="ignore", invalid="ignore"):
+            d = x2[:, :2] - Q[:, :2] / Q[:, 2:3]
+            r = np.sqrt((d * d).sum(axis=1)) * f
+        return np.where(Q[:, 2] > 0, r, np.nan)
     Q = P[None] + lam_arr.reshape(-1, 1, 1) * t[None, None, :]
     with np.errstate(divide="ignore", invalid="ignore"):
-        proj = Q[..., :2] / Q[..., 2:3]
-        r = np.linalg.norm(x2[None, :, :2] - proj, axis=2) * f
-    r = np.where(Q[..., 2] > 0, r, np.nan)
-    return r[0] if lam_arr.ndim == 0 else r
+        d = x2[None, :, :2] - Q[..., :2] / Q[..., 2:3]
+        r = np.sqrt((d * d).sum(axis=2)) * f
+    return np.where(Q[..., 2] > 0, r, np.nan)
 
 
 @dataclass(frozen=True)
@@ -156,23 +166,24 @@ def robust_length(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, t: np.ndarray,
     if N < min_inliers:
         return no_length(N)
     thr = np.broadcast_to(np.asarray(threshold_px, dtype=np.float64), (N,))
-    lam_i = point_lengths(x1, x2, R, t, n, h)
+    P = plane_points(x1, n, h) @ R.T
+    a, b = _length_equations(P, x2, t)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lam_i = (a * b).sum(axis=1) / (a * a).sum(axis=1)  # point_lengths
     lo = -max_length if allow_reverse else 0.0
     cands = lam_i[np.isfinite(lam_i) & (lam_i > lo) & (lam_i < max_length)]
     if len(cands) == 0:
         return no_length(N)
     if len(cands) > _CANDIDATES:
         cands = np.quantile(cands, np.linspace(0.0, 1.0, _CANDIDATES))
-    r = reprojection_residuals(x1, x2, R, t, n, h, cands, f) / thr
+    r = _residuals(P, x2, t, cands, f) / thr
     r = np.where(np.isfinite(r), r, np.inf)
     cost = (np.minimum(r, 1.0) ** 2).sum(axis=1)
     lam = float(cands[int(np.argmin(cost))])
     if int((r[int(np.argmin(cost))] < 1.0).sum()) < min_inliers:
         return no_length(N)
-    P = plane_points(x1, n, h) @ R.T
-    a, b = _length_equations(P, x2, t)
     for _ in range(6):
-        res = reprojection_residuals(x1, x2, R, t, n, h, lam, f) / thr
+        res = _residuals(P, x2, t, lam, f) / thr
         use = np.isfinite(res) & (res < _TUKEY_C)
         if use.sum() < min_inliers:
             return no_length(N)
@@ -190,7 +201,7 @@ def robust_length(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, t: np.ndarray,
             break
     if not (lo < lam < max_length):
         return no_length(N)
-    res_px = reprojection_residuals(x1, x2, R, t, n, h, lam, f)
+    res_px = _residuals(P, x2, t, lam, f)
     res = res_px / thr
     inl = np.isfinite(res) & (res < 1.0)
     k = int(inl.sum())
@@ -348,7 +359,9 @@ def robust_translation(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, n: np.ndar
         return np.where(Q[:, 2] > 0, r, np.inf)
 
     # every hypothesis at once: the 4 x 3 system of a pair of points, by its normal equations
-    pairs = np.array([rng.choice(N, 2, replace=False) for _ in range(iterations)])
+    first = rng.integers(0, N, iterations)
+    second = rng.integers(0, N - 1, iterations)
+    pairs = np.stack([first, second + (second >= first)], axis=1)  # two different points
     rows = np.stack([2 * pairs[:, 0], 2 * pairs[:, 0] + 1, 2 * pairs[:, 1],
                      2 * pairs[:, 1] + 1], axis=1)
     Ah, bh = A[rows], b[rows]  # (K, 4, 3), (K, 4)
