@@ -69,19 +69,35 @@ def test_seq00_kitti_error_within_the_issue_bound(metric):
     assert metric["seq00_200"][0]["evaluation"]["kitti"]["t_err_pct"] < 2.0
 
 
-def test_raw_0005_speed_against_oxts(metric, data_dir):
-    s, samples, _ = metric["raw_0005"]
+def _seeded(out, drive, seed, *args):
+    """`dashvo run` of `drive` with the robust fit's and the road points' samples of `seed`."""
+    out.mkdir(parents=True)
+    cfg = out / f"seed{seed}.toml"
+    cfg.write_text(f"[speed]\nseed = {seed}\n[motion]\nseed = {seed}\n")
+    return _run(out / "run", drive, "--config", cfg, *args)
+
+
+def test_raw_0005_speed_against_oxts(data_dir, tmp_path):
+    """The issue's bounds against the OXTS speeds, as medians over five seeds of the samples:
+    one run's median speed error moves from 4.4 to 5.5 % with the seed (OpenCV 5.1.0.95,
+    NumPy 2.4.6; seeds 0-4: 5.1, 4.7, 4.4, 5.5, 4.4 %)."""
     ox = np.loadtxt(data_dir / "kitti/raw_0005/speed.csv", delimiter=",", skiprows=1)
-    t = np.array([x.time for x in samples])
-    v = np.array([x.smoothed for x in samples])
-    ref = np.interp(t, ox[:, 0], ox[:, 1])
-    assert np.median(np.abs(v - ref) / ref) < 0.05
-    assert np.corrcoef(v, ref)[0, 1] > 0.8
-    # the path, against the OXTS speeds the issue measures by (the poses are 3.7 % shorter):
-    # measured -0.2 %
-    length = np.sum(0.5 * (v[1:] + v[:-1]) * np.diff(t))
-    ref_length = np.sum(0.5 * (ref[1:] + ref[:-1]) * np.diff(t))
-    assert abs(length / ref_length - 1) < 0.03
+    errors, corrs, lengths = [], [], []
+    for seed in range(5):
+        out = tmp_path / f"s{seed}"
+        _seeded(out, data_dir / "kitti/raw_0005", seed, "--camera-height", KITTI_HEIGHT)
+        samples = read_speed_csv(out / "run" / "speed.csv")
+        t = np.array([x.time for x in samples])
+        v = np.array([x.smoothed for x in samples])
+        ref = np.interp(t, ox[:, 0], ox[:, 1])
+        errors.append(np.median(np.abs(v - ref) / ref))
+        corrs.append(np.corrcoef(v, ref)[0, 1])
+        # the path, against the OXTS speeds the issue measures by (the poses are 3.7 % shorter)
+        lengths.append(np.sum(0.5 * (v[1:] + v[:-1]) * np.diff(t))
+                       / np.sum(0.5 * (ref[1:] + ref[:-1]) * np.diff(t)) - 1)
+    assert np.median(errors) < 0.05, errors
+    assert min(corrs) > 0.8, corrs
+    assert abs(np.median(lengths)) < 0.03, lengths
 
 
 def _sim3_fit(positions, gt):
@@ -92,15 +108,22 @@ def _sim3_fit(positions, gt):
 
 def test_snippet_unit_free_ate_below_the_classic_peer(data_dir, tmp_path):
     """The issue's bound: a unit-free run's sim3 ATE below the classic FAST + KLT + five-point
-    peer's (bench/peer.py, run here). Measured 0.137 % of the path against the peer's
-    0.188 % (seeds 1-4 of the robust fit: 0.13, 0.09, 0.20, 0.14 %)."""
+    peer's (bench/peer.py, run here), as the median of five seeds of the robust fit's samples:
+    one run's figure moves with the seed by a factor of two (0.07-0.48 % over 35 seeds), and
+    the libraries' and the machine's own rounding move it as much. Measured (OpenCV 5.1.0.95,
+    NumPy 2.4.6): seeds 0-4 0.219, 0.125, 0.146, 0.151, 0.137 %, median 0.146 % against the
+    peer's 0.188 %; over 35 seeds the median is 0.182 %: the bound holds by a small margin."""
     drive = data_dir / "kitti/snippet_a"
-    _run(tmp_path / "uf", drive)
-    mine = np.loadtxt(tmp_path / "uf" / "trajectory.tum")[:, 1:4]
-    peer = load_bench("peer").run_peer(drive).poses[:, :3, 3]
     gt = _gt(data_dir, "snippet_a")[:, :, 3]
-    assert len(mine) == len(peer) == len(gt)
-    assert _sim3_fit(mine, gt)[0] < _sim3_fit(peer, gt)[0]
+    ates = []
+    for seed in range(5):
+        _seeded(tmp_path / f"uf{seed}", drive, seed)
+        mine = np.loadtxt(tmp_path / f"uf{seed}" / "run" / "trajectory.tum")[:, 1:4]
+        assert len(mine) == len(gt)
+        ates.append(_sim3_fit(mine, gt)[0])
+    peer = load_bench("peer").run_peer(drive).poses[:, :3, 3]
+    assert len(peer) == len(gt)
+    assert np.median(ates) < _sim3_fit(peer, gt)[0], ates
 
 
 @pytest.mark.parametrize("drive", ["snippet_a", "seq00_200", "raw_0005"])
