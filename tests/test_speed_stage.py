@@ -100,7 +100,9 @@ def test_pitch_given_moves_the_horizon(camera):
     assert meter.describe()["horizon_source"] == "camera pitch 6 deg"
 
 
-def test_pitch_found_while_running(camera):
+def _pitch_found_after_five_frames(camera) -> tuple[Speedometer, np.ndarray]:
+    """A drive 6 deg pitched down at 8 m/s whose pitch is given after five frames: the meter
+    and its causal speeds from then on."""
     frames = render_drive(camera, 1.4, np.full(40, 8.0), 30.0, pitch_deg=6.0)
     # the principal-point region sees the ground close up, where the rendered texture is
     # smoother than real asphalt: accept fainter texture
@@ -108,7 +110,11 @@ def test_pitch_found_while_running(camera):
     for f in frames[:5]:
         meter.update(f)
     assert meter.set_pitch(6.0)
-    sm = np.array([meter.update(f).smoothed for f in frames[5:]])
+    return meter, np.array([meter.update(f).smoothed for f in frames[5:]])
+
+
+def test_pitch_found_while_running(camera):
+    meter, sm = _pitch_found_after_five_frames(camera)
     # the speed right after the pitch too (measured 7.9-8.1 m/s from its first frame): the
     # speeds of the old horizon no longer predict where the points go
     assert np.all(np.abs(sm / 8.0 - 1) < 0.1), sm
@@ -126,13 +132,7 @@ def test_pitch_found_while_running(camera):
                    "the pitch; the final moving average spreads it over half a second: frames "
                    "3-14 read 8.95 m/s")
 def test_pitch_found_while_running_recomputes_the_first_frames(camera):
-    frames = render_drive(camera, 1.4, np.full(40, 8.0), 30.0, pitch_deg=6.0)
-    meter = Speedometer(camera, SpeedConfig(min_texture=0.5), camera_height=1.4)
-    for f in frames[:5]:
-        meter.update(f)
-    assert meter.set_pitch(6.0)
-    for f in frames[5:]:
-        meter.update(f)
+    meter, _ = _pitch_found_after_five_frames(camera)
     final = np.array([s.smoothed for s in meter.finish()])
     assert np.median(final[3:15]) == pytest.approx(8.0, rel=0.1)
 
