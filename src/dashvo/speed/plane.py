@@ -99,7 +99,11 @@ def corridor_polygon(K: np.ndarray, n: np.ndarray, half_width: float, max_distan
 def point_lengths(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, t: np.ndarray,
                   n: np.ndarray, h: float) -> np.ndarray:
     """(N,) least-squares `lam` of each correspondence on its own (NaN above the horizon)."""
-    a, b = _length_equations(plane_points(x1, n, h) @ R.T, x2, t)
+    return _per_point_lengths(*_length_equations(plane_points(x1, n, h) @ R.T, x2, t))
+
+
+def _per_point_lengths(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(N,) least-squares solution of each point's two equations `a lam = b` (N, 2)."""
     with np.errstate(divide="ignore", invalid="ignore"):
         return (a * b).sum(axis=1) / (a * a).sum(axis=1)
 
@@ -168,8 +172,7 @@ def robust_length(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, t: np.ndarray,
     thr = np.broadcast_to(np.asarray(threshold_px, dtype=np.float64), (N,))
     P = plane_points(x1, n, h) @ R.T
     a, b = _length_equations(P, x2, t)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        lam_i = (a * b).sum(axis=1) / (a * a).sum(axis=1)  # point_lengths
+    lam_i = _per_point_lengths(a, b)
     lo = -max_length if allow_reverse else 0.0
     cands = lam_i[np.isfinite(lam_i) & (lam_i > lo) & (lam_i < max_length)]
     if len(cands) == 0:
