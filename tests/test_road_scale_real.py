@@ -79,8 +79,8 @@ def _seeded(out, drive, seed, *args):
 
 def test_raw_0005_speed_against_oxts(data_dir, tmp_path):
     """The issue's bounds against the OXTS speeds, as medians over five seeds of the samples:
-    one run's median speed error moves from 4.4 to 5.5 % with the seed (OpenCV 5.1.0.95,
-    NumPy 2.4.6; seeds 0-4: 5.1, 4.7, 4.4, 5.5, 4.4 %)."""
+    one run's median speed error moves from 3.7 to 5.2 % with the seed (OpenCV 5.1.0.95,
+    NumPy 2.4.6; seeds 0-4: 5.2, 4.7, 4.0, 5.1, 3.7 %)."""
     ox = np.loadtxt(data_dir / "kitti/raw_0005/speed.csv", delimiter=",", skiprows=1)
     errors, corrs, lengths = [], [], []
     for seed in range(5):
