@@ -139,6 +139,21 @@ def test_the_offset_search_is_not_fooled_by_a_walkers_steps():
     assert s.checks.checks >= 1 and s.prior.offset == pytest.approx(0.0, abs=0.011)
 
 
+def test_the_offset_search_maps_the_gyro_not_the_vo():
+    """With another axis mapping in force the gyro's rotations are mapped onto the VO's, whose
+    own stay as measured: the offset is found through the mapping."""
+    from dashvo.motion.prior_motion import _best_offset
+
+    g = gyro()
+    t0, t1 = windows()
+    P = np.array([[0.0, 0, 1], [1, 0, 0], [0, 1, 0]])
+    rv = np.array([rot_to_rotvec(R) for R in
+                   fake_vo(RotationPrior(g, mapping=P, offset=0.12), t0, t1)])
+    off, corr, _ = _best_offset(RotationPrior(g, mapping=P), t0, t1, np.linspace(-0.5, 0.5, 201),
+                                rv, P)
+    assert off == pytest.approx(0.12, abs=0.011) and corr > 0.99
+
+
 def test_session_fits_another_mapping_and_drops_a_gyro_that_explains_nothing():
     g = gyro()
     t0, t1 = windows()

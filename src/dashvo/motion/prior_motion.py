@@ -138,7 +138,7 @@ class ImuPriorReport:
         return {
             "frame": self.frame, "use": self.use,
             "mapping": self.mapping.astype(int).tolist(),
-            "mapping_known": bool(np.array_equal(self.mapping, np.eye(3))),
+            "mapping_known": _own_mapping(self.mapping),
             "offset_s": round(self.offset_s, 4), "gyro_lag_s": round(self.gyro_lag_s, 4),
             "bias_deg_s": [round(float(b), 4) for b in self.bias.value],
             "bias_sigma_deg_s": [round(float(b), 4) if math.isfinite(b) else None
@@ -284,7 +284,7 @@ class GyroPriorSession:
             # a second away on a walk (max-heromode.mp4: 0.98 at -0.22 s against 0.95 at 0,
             # where the vectors peak at 0 and fall to 0.7 by 0.1 s). The magnitudes, which
             # need no mapping, until one is known.
-            known = (np.array_equal(prior.mapping, np.eye(3))
+            known = (_own_mapping(prior.mapping)
                      or (self.checks.mapping_cos or 0.0) >= cfg.min_mapping_cos)
             found = _best_offset(prior, t0, t1, offsets, rv_vo,
                                  prior.mapping if known else None)
@@ -327,12 +327,14 @@ def _best_offset(prior: RotationPrior, t0: np.ndarray, t1: np.ndarray, offsets: 
                  ) -> tuple[float, float, float] | None:
     """(offset s, its correlation, the correlation at the offset in force) of the offset
     among `offsets` at which the prior's window rotations correlate best with the VO's
-    `rv_vo` (K, 3): the mapped rotation vectors' components when `mapping` (3, 3) is given,
-    else the rotation magnitudes. None when either side does not vary."""
-    def series(rv: np.ndarray) -> np.ndarray:
-        return np.linalg.norm(rv, axis=1) if mapping is None else (rv @ mapping.T).ravel()
+    `rv_vo` (K, 3): the components of the VO's and of the prior's mapped through `mapping`
+    (3, 3) when it is given, else both rotations' magnitudes. None when either side does not
+    vary."""
+    def series(rv_prior: np.ndarray) -> np.ndarray:
+        return (np.linalg.norm(rv_prior, axis=1) if mapping is None
+                else (rv_prior @ mapping.T).ravel())
 
-    vo = series(rv_vo)
+    vo = np.linalg.norm(rv_vo, axis=1) if mapping is None else rv_vo.ravel()
     if np.std(vo) == 0:
         return None
     best_corr, best_off = -math.inf, prior.offset
@@ -348,6 +350,11 @@ def _best_offset(prior: RotationPrior, t0: np.ndarray, t1: np.ndarray, offsets: 
     here = series(prior.rotvecs(t0, t1))
     r_here = float(np.corrcoef(here, vo)[0, 1]) if np.std(here) > 0 else 0.0
     return best_off, best_corr, r_here
+
+
+def _own_mapping(mapping: np.ndarray) -> bool:
+    """Whether an axis mapping (3, 3) is the camera's own (GoPro's, already applied)."""
+    return bool(np.array_equal(mapping, np.eye(3)))
 
 
 def _cosine(a: np.ndarray, b: np.ndarray) -> float:
