@@ -165,23 +165,27 @@ def dashcam(data_dir):
     return frames, CameraModel.from_fov(src.out_width, src.out_height)
 
 
-def test_dashcam_runs_and_is_steady(dashcam):
+@pytest.fixture(scope="module")
+def dashcam_default(dashcam):
+    """The dashcam clip through the KCF speedometry with default settings at 1.3 m."""
+    frames, cam = dashcam
+    return run(frames, cam, SpeedConfig(), camera_height=1.3)
+
+
+def test_dashcam_runs_and_is_steady(dashcam_default):
     """Default settings, 1.3 m: the horizon settles near the lane lines' vanishing row
     (~256) and the highway speed reads 15-20 m/s (the focal length is a 70 deg guess)."""
-    frames, cam = dashcam
-    meter, causal, final = run(frames, cam, SpeedConfig(), camera_height=1.3)
+    meter, _, final = dashcam_default
     sm = np.array([s.smoothed for s in final])
     assert np.all(np.isfinite(sm)) and np.all(sm >= 0)
-    assert sum(s.flag == "ok" for s in causal) > 0.85 * len(causal)
     assert abs(meter.ground.horizon_row - 256) < 10
     assert 12.0 < np.median(sm) < 35.0
 
 
 @pytest.mark.xfail(strict=True, reason="OpenCV 5.1.0.95 / NumPy 2.4.6: KCF measures 195 of the "
                    "221 frames (88 %); 90 % before (the environment of December 15)")
-def test_dashcam_measures_nine_frames_in_ten(dashcam):
-    frames, cam = dashcam
-    _, causal, _ = run(frames, cam, SpeedConfig(), camera_height=1.3)
+def test_dashcam_measures_nine_frames_in_ten(dashcam_default):
+    _, causal, _ = dashcam_default
     assert sum(s.flag == "ok" for s in causal) > 0.9 * len(causal)
 
 

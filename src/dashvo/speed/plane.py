@@ -120,17 +120,11 @@ def _residuals(P: np.ndarray, x2: np.ndarray, t: np.ndarray, lam: float | np.nda
                f: float) -> np.ndarray:
     """`reprojection_residuals` for the rotated road points `P = R X1` (N, 3)."""
     lam_arr = np.asarray(lam, dtype=np.float64)
-    if lam_arr.ndim == 0:
-        Q = P + float(lam_arr) * t
-        with np.errstate(divide="ignore", invalid="ignore"):
-            d = x2[:, :2] - Q[:, :2] / Q[:, 2:3]
-            r = np.sqrt((d * d).sum(axis=1)) * f
-        return np.where(Q[:, 2] > 0, r, np.nan)
     Q = P[None] + lam_arr.reshape(-1, 1, 1) * t[None, None, :]
     with np.errstate(divide="ignore", invalid="ignore"):
         d = x2[None, :, :2] - Q[..., :2] / Q[..., 2:3]
-        r = np.sqrt((d * d).sum(axis=2)) * f
-    return np.where(Q[..., 2] > 0, r, np.nan)
+        r = np.where(Q[..., 2] > 0, np.sqrt((d * d).sum(axis=2)) * f, np.nan)
+    return r[0] if lam_arr.ndim == 0 else r
 
 
 @dataclass(frozen=True)
