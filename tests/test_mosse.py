@@ -78,3 +78,24 @@ def test_fast_paths_give_the_same_numbers_bit_for_bit():
     A = (rng.normal(size=(60, 32, 17)) + 1j * rng.normal(size=(60, 32, 17))).astype(np.complex64)
     B = rng.uniform(1e-3, 50, (60, 32, 17)).astype(np.float32)
     assert np.array_equal(divide_by_real(A, B), A / B)
+
+
+def test_inverse_transform_is_scipys_irfft2_bit_for_bit():
+    """The two-step inverse FFT is a speed-up only: for the power-of-two sizes, irfft2's numbers
+    exactly, over batch sizes and magnitudes; for another size, the same to rounding."""
+    import scipy.fft as sfft
+
+    from dashvo.features.mosse import inverse_rfft2
+
+    rng = np.random.default_rng(7)
+    for size in (16, 32, 64):
+        for n in (1, 3, 200):
+            scale = np.float32(10.0 ** rng.uniform(-3, 5))
+            X = ((rng.normal(size=(n, size, size // 2 + 1))
+                  + 1j * rng.normal(size=(n, size, size // 2 + 1))) * scale).astype(np.complex64)
+            got = inverse_rfft2(X, size)
+            assert got.dtype == np.float32 and got.shape == (n, size, size)
+            assert np.array_equal(got, sfft.irfft2(X, s=(size, size)))
+    X = (rng.normal(size=(5, 24, 13)) + 1j * rng.normal(size=(5, 24, 13))).astype(np.complex64)
+    ref = sfft.irfft2(X, s=(24, 24))
+    assert np.allclose(inverse_rfft2(X, 24), ref, rtol=0, atol=1e-6 * np.abs(ref).max())
