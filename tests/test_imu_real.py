@@ -47,10 +47,10 @@ def test_max_heading_improves_with_the_gyro(max_runs):
     assert on.summary()["imu"] == r
 
 
-@pytest.mark.xfail(strict=True, reason="OpenCV 5.1.0.95 / NumPy 2.4.6: the GPS RMS with the gyro "
-                   "is 0.176 m against 0.166 m without, +6 % (bench/accuracy.py seeds 0-4: "
-                   "medians 0.176 against 0.162 m); within 5 % on December 15")
 def test_max_gps_does_not_get_worse_with_the_gyro(max_runs):
+    """Within 5 %: 0.176 against 0.172 m (18 December, the path-bent road corridor; seeds 0-4,
+    bench/accuracy.py: medians 0.174 against 0.172 m; before it, 0.176 against 0.166 m at
+    seed 0, and this test was a strict xfail)."""
     off, on = max_runs["off"], max_runs["auto"]
     assert on.gps.rms_m <= GPS_TOLERANCE * off.gps.rms_m, (on.gps.rms_m, off.gps.rms_m)
 

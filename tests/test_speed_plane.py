@@ -188,3 +188,105 @@ def test_a_window_pitches_its_normal_to_the_road_it_sees():
     same = _window(0.25, road_pitch_deg=1.0)
     assert same.length == pytest.approx(1.2, rel=0.01)
     assert same.pitch_deg == pytest.approx(1.0, abs=0.05)
+
+
+def test_only_a_motion_along_the_road_counts_as_travel():
+    """travel_on_road: forward along the road's plane yes; backwards only when reversing is
+    allowed; into the road or up from it (the camera's height changing) no."""
+    from dashvo.speed.plane import travel_on_road
+
+    n = ground_normal(math.radians(1.0))
+    forward = np.cross(np.array([1.0, 0.0, 0.0]), n)
+    R = rotvec_to_rot(np.radians([0.1, 0.8, 0.0]))
+    T = -R @ (0.9 * forward)
+    assert travel_on_road(T, R, n, 5.0)
+    assert not travel_on_road(-T, R, n, 5.0)
+    assert travel_on_road(-T, R, n, 5.0, allow_reverse=True)
+    up = forward * math.cos(math.radians(8.0)) - n * math.sin(math.radians(8.0))
+    assert not travel_on_road(-R @ up, R, n, 5.0)
+    assert travel_on_road(-R @ up, R, n, 10.0)
+    assert not travel_on_road(np.full(3, np.nan), R, n, 5.0)
+
+
+def test_points_riding_over_the_road_do_not_replace_the_direction():
+    """A window with 25 road points and 60 points on a shadow that moves ahead of the camera
+    (the shadow of a cyclist overtaking): the shadow's points agree on a translation
+    backwards; the road's length along the essential matrix's direction stands."""
+    cam = CameraModel(np.array([[F, 0, 620.0], [0, F, 190.0], [0, 0, 1]]), 1240, 376)
+    cfg = SpeedConfig(enabled=True)
+    cfg.plane.min_texture_along = 0.0
+    scale = RoadPlaneScale(cam, cfg, camera_height=1.65)
+    rng = np.random.default_rng(11)
+    n = ground_normal(math.radians(1.0))
+    c = np.cross(np.array([1.0, 0.0, 0.0]), n)
+    R = rotvec_to_rot(np.radians([0.05, 0.3, 0.0]))
+    t = -R @ c
+    r1, r2 = _scene(rng, n, 1.65, R, t, 1.2, count=25, noise_px=0.2, ahead=(5.0, 20.0))
+    # on the road too, but 0.5 of the camera's move ahead of it: seen moving away
+    s1, s2 = _scene(rng, n, 1.65, R, -R @ (-0.6 * c) / 1.2, 1.2, count=60, noise_px=0.2,
+                    ahead=(6.0, 9.0))
+    x1, x2 = np.vstack([r1, s1]), np.vstack([r2, s2])
+    px1, px2 = (x1 @ cam.K.T)[:, :2], (x2 @ cam.K.T)[:, :2]
+    empty = np.zeros((0, 2), np.float32)
+    road = RoadCorrespondences(empty, empty, np.zeros((0, 3), np.float32),
+                               np.zeros((85, 3), np.float32))
+    w = scale.measure(R.T, c, True, False, road, px1, px2, WindowPrior(n, np.eye(3)), 0.0, 0.1)
+    assert w.length == pytest.approx(1.2, rel=0.02)
+
+
+def test_the_corridor_bends_with_the_path():
+    """A road point 12 h ahead and 2.5 h to the right: outside the straight corridor, inside
+    one bending right with a curvature of 1/(30 h) (the path is 2.4 h to the right there); the
+    polygon's far corners move right with it."""
+    from dashvo.speed.plane import corridor_polygon, plane_points
+
+    n = ground_normal(math.radians(1.0))
+    forward, lateral = np.cross(np.array([1.0, 0.0, 0.0]), n), np.array([1.0, 0.0, 0.0])
+    X = 12.0 * forward + 2.5 * lateral + n  # on the road n.X = 1
+    x = (X / X[2])[None]
+    np.testing.assert_allclose(plane_points(x, n, 1.0)[0], X, atol=1e-9)
+    assert not corridor_mask(x, n, 1.0, 1.8, 25.0)[0]
+    assert corridor_mask(x, n, 1.0, 1.8, 25.0, curvature=1 / 30)[0]
+    assert not corridor_mask(x, n, 1.0, 1.8, 25.0, curvature=-1 / 30)[0]
+    K = np.array([[F, 0, 620.0], [0, F, 190.0], [0, 0, 1]])
+    straight = corridor_polygon(K, n, 1.8, 25.0)
+    bent = corridor_polygon(K, n, 1.8, 25.0, curvature=1 / 30)
+    assert straight.shape == (4, 2) and bent.shape == (18, 2)
+    # far right, near right, near left, far left: the far end moves right, the near end stays
+    assert bent[0, 0] > straight[1, 0] and bent[-1, 0] > straight[0, 0]
+    np.testing.assert_allclose(bent[8], straight[2], rtol=0.01)  # far below the image
+    np.testing.assert_allclose(bent[9], straight[3], rtol=0.01)
+
+
+@pytest.mark.parametrize("corridor", ["path", "straight"])
+def test_the_path_curvature_comes_from_the_turns_driven(corridor):
+    """Two windows of 0.5 h that each turn 1 deg right about the road normal: the corridor's
+    curvature for the next window is 2 deg per camera height (none when kept straight), and
+    the turns older than travel_seconds drop out."""
+    from dashvo.speed.window import WindowFlag, WindowScale
+
+    cam = CameraModel(np.array([[F, 0, 620.0], [0, F, 190.0], [0, 0, 1]]), 1240, 376)
+    cfg = SpeedConfig(enabled=True)
+    cfg.plane.corridor = corridor
+    scale = RoadPlaneScale(cam, cfg)  # unit-free: lengths in camera heights
+    n = ground_normal(math.radians(1.0))
+    c = np.cross(np.array([1.0, 0.0, 0.0]), n)
+    R = rotvec_to_rot(math.radians(1.0) * n).T  # X2 = R X1 + T
+    for k in range(2):
+        w = WindowScale(0.1 * k, 0.1 * (k + 1), 0.5, 0.01, 50, 50, WindowFlag.OK,
+                        motion=(R, -R @ (0.5 * c), n), direction=c)
+        scale.accept(w, WindowPrior(n, np.eye(3)))
+    expected = math.radians(2.0) / 1.0 if corridor == "path" else 0.0
+    assert scale.prior(np.eye(3)).curvature == pytest.approx(expected, rel=1e-9)
+    late = WindowScale(5.0, 5.1, math.nan, math.inf, 0, 0, WindowFlag.NO_ROAD)
+    scale.accept(late, WindowPrior(n, np.eye(3)))
+    assert scale.prior(np.eye(3)).curvature == 0.0
+
+
+def test_the_corridor_setting_is_checked():
+    from dashvo.errors import ConfigError
+
+    cfg = SpeedConfig(enabled=True)
+    cfg.plane.corridor = "curved"
+    with pytest.raises(ConfigError, match="speed.plane.corridor"):
+        cfg.validate()

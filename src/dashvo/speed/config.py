@@ -52,6 +52,7 @@ class HorizonSource(StrEnum):
 
 NORMAL_SOURCES = ("motion", "travel", "road")
 LENGTH_SOURCES = ("auto", "direction", "translation")
+CORRIDORS = ("path", "straight")  # speed.plane.corridor
 REGION_KINDS = ("trapezoid", "mask")
 
 
@@ -80,6 +81,11 @@ class PlaneScaleConfig:
     # half its width, and how far it reaches.
     corridor_width: float = 1.8
     corridor_length: float = 25.0
+    # Its centre line: "path" = bent as the path bends, by the yaw about the road normal per
+    # length driven over the last travel_seconds (on a curve the straight corridor reaches
+    # onto the kerb and pavement on its outside, which stand above the road); "straight" =
+    # the line of sight laid on the road.
+    corridor: str = "path"
     # Reprojection error within which a point agrees with a length: this many px, plus this
     # share of how far the point moved (tracking errors grow with the motion and its blur).
     threshold_px: float = 1.0
@@ -262,6 +268,7 @@ def _one_of(name: str, value: str, options: tuple[str, ...]) -> None:
 def _validate_plane(p: PlaneScaleConfig) -> None:
     _one_of("speed.plane.length", p.length, LENGTH_SOURCES)
     _one_of("speed.plane.normal", p.normal, NORMAL_SOURCES)
+    _one_of("speed.plane.corridor", p.corridor, CORRIDORS)
     if not (1 <= p.max_points <= 2000):
         raise ConfigError("speed.plane.max_points must be between 1 and 2000")
     if not (3 <= p.lk_window <= 101 and 0 <= p.lk_levels <= 6):

@@ -71,27 +71,39 @@ def ground_axes(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def corridor_mask(x1: np.ndarray, n: np.ndarray, h: float, half_width: float,
-                  max_distance: float, min_distance: float = 0.0) -> np.ndarray:
+                  max_distance: float, min_distance: float = 0.0,
+                  curvature: float = 0.0) -> np.ndarray:
     """(N,) bool: pixels whose road point lies in the corridor ahead: within `half_width`
-    camera heights of the camera's line of sight laid on the road, and between
-    `min_distance` and `max_distance` camera heights ahead of the point below the camera
-    (distances in camera heights: the corridor does not depend on the unit of `h`)."""
+    camera heights of its centre line, and between `min_distance` and `max_distance` camera
+    heights ahead of the point below the camera (distances in camera heights: the corridor
+    does not depend on the unit of `h`). The centre line is the camera's line of sight laid on
+    the road, bent by `curvature` (1 / unit of `h`, positive to the right) as the path of a
+    turn bends: `curvature * b^2 / 2` to the side at `b` ahead."""
     forward, lateral = ground_axes(n)
     X = plane_points(x1, n, h) - h * np.asarray(n, dtype=np.float64)
     with np.errstate(invalid="ignore"):
         a, b = X @ lateral, X @ forward
+        a = a - 0.5 * curvature * b * b
         return (np.abs(a) < half_width * h) & (b < max_distance * h) & (b > min_distance * h)
 
 
 def corridor_polygon(K: np.ndarray, n: np.ndarray, half_width: float, max_distance: float,
-                     min_distance: float = 0.5) -> np.ndarray:
-    """(4, 2) pixel corners of the corridor of `corridor_mask` (h = 1): far left, far right,
-    near right, near left. Near corners usually fall below the image."""
+                     min_distance: float = 0.5, curvature: float = 0.0) -> np.ndarray:
+    """(M, 2) pixel vertices of the corridor of `corridor_mask` (h = 1): far left, far right,
+    near right, near left when straight (M = 4); bent by `curvature`, the right edge from far
+    to near, then the left edge from near to far (M = 18). Near corners usually fall below the
+    image."""
     forward, lateral = ground_axes(n)
     foot = np.asarray(n, dtype=np.float64)
-    corners = [foot + b * forward + a * lateral
-               for a, b in ((-half_width, max_distance), (half_width, max_distance),
-                            (half_width, min_distance), (-half_width, min_distance))]
+    if curvature == 0.0:
+        ab = [(-half_width, max_distance), (half_width, max_distance),
+              (half_width, min_distance), (-half_width, min_distance)]
+    else:
+        b = np.linspace(max_distance, min_distance, 9)
+        centre = 0.5 * curvature * b * b
+        ab = [(c + half_width, d) for c, d in zip(centre, b)] \
+            + [(c - half_width, d) for c, d in zip(centre[::-1], b[::-1])]
+    corners = [foot + d * forward + a * lateral for a, d in ab]
     P = np.array(corners) @ K.T
     return P[:, :2] / P[:, 2:3]
 
@@ -328,6 +340,22 @@ class PlaneTranslation:
         """Standard error of the length."""
         u = self.T / max(self.length, 1e-12)
         return float(np.sqrt(max(u @ self.cov @ u, 0.0)))
+
+
+def travel_on_road(T: np.ndarray, R: np.ndarray, n: np.ndarray, max_tilt_deg: float,
+                   allow_reverse: bool = False) -> bool:
+    """Whether a translation `T` (3,) (`X2 = R X1 + T`) moves the camera as a vehicle or walker
+    can: along the road of normal `n` (3,) (camera 1), within `max_tilt_deg` of its plane (the
+    camera keeps its height above the road), and forward unless `allow_reverse`."""
+    c = -R.T @ np.asarray(T, dtype=np.float64)  # the camera's motion in camera 1
+    norm = float(np.linalg.norm(c))
+    if not (norm > 0 and math.isfinite(norm)):
+        return False
+    c /= norm
+    forward, _ = ground_axes(n)
+    if not allow_reverse and float(c @ forward) <= 0:
+        return False
+    return abs(float(c @ n)) <= math.sin(math.radians(min(max_tilt_deg, 90.0)))
 
 
 def robust_translation(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, n: np.ndarray,

@@ -46,6 +46,7 @@ from dashvo.speed.plane import (
     robust_translation,
     tangent_basis,
     tilted_pitch,
+    travel_on_road,
 )
 from dashvo.speed.region import polygon_mask
 from dashvo.speed.road_flow import RoadFlow, structure_tensors, texture_along
@@ -53,6 +54,10 @@ from dashvo.speed.sample import SpeedSample
 from dashvo.speed.still_mask import STILL_PREDICTED_PX, StillMask
 from dashvo.speed.window import RoadCorrespondences, WindowFlag, WindowPrior, WindowScale
 from dashvo.trajectory.poses import rot_to_rotvec, rotvec_to_rot
+
+# camera heights the corridor's far end may move with the path's bend before the region of
+# new road points is drawn again (about a pixel there)
+_REGION_BEND_H = 0.05
 
 
 class RoadPlaneScale:
@@ -92,11 +97,14 @@ class RoadPlaneScale:
 
             self._manual_mask = read_mask(cfg.mask_path, camera.width, camera.height)
         self._region_normal: np.ndarray | None = None
+        self._region_bend = 0.0
         self._last_time: float | None = None
         self._frame_dt = math.nan
         self.smoothed: SmoothedSpeeds | None = None
         # recent directions of travel (window time, world frame direction)
         self._travel: list[tuple[float, np.ndarray]] = []
+        # recent turns: (window time, yaw about the road normal rad, length in units of h)
+        self._turns: list[tuple[float, float, float]] = []
         self._update_region(ground_normal(math.radians(camera_pitch_deg or 0.0)))
 
     # -- per frame ------------------------------------------------------------------------
@@ -128,7 +136,7 @@ class RoadPlaneScale:
         if n is not None and self.pcfg.normal == "travel" and self._travel:
             d = np.sum([d for _, d in self._travel], axis=0)
             n = normal_perpendicular_to(n, R_wc.T @ d)
-        return WindowPrior(n, np.array(R_wc, dtype=np.float64))
+        return WindowPrior(n, np.array(R_wc, dtype=np.float64), self._curvature())
 
     def measure(self, R_rel: np.ndarray, direction: np.ndarray, moved: bool, still: bool,
                 road: RoadCorrespondences, vo_start: np.ndarray, vo_end: np.ndarray,
@@ -154,7 +162,7 @@ class RoadPlaneScale:
             else n_prior
         R = R_rel.T  # X2 = R X1 + T (camera 1 -> camera 2)
         t = -R @ c
-        x1, x2, xy = self._road_points(road, vo_start, vo_end, n, R, t)
+        x1, x2, xy = self._road_points(road, vo_start, vo_end, n, R, t, prior.curvature)
         pitch_deg, roll_deg = (math.degrees(a) for a in normal_angles(n))
         if len(x1) < p.min_inliers:
             return WindowScale(t0, t1, math.nan, math.inf, len(x1), 0, WindowFlag.NO_ROAD,
@@ -172,9 +180,18 @@ class RoadPlaneScale:
             tr = robust_translation(x1m, x2m, R, n_prior, self.h, self.f, thr,
                                     min_inliers=p.min_inliers)
             # the road's own translation replaces the essential matrix's direction where the
-            # two disagree (a rotation-dominated window at low speed)
+            # two disagree (a rotation-dominated window at low speed), if it is a motion
+            # along the road: forward, and no further out of the road's plane than that
+            # direction is (a walker's camera bobs) plus the disagreement allowed. Points on
+            # something that moves over the road (a cyclist's shadow) can agree on a
+            # translation backwards or into the road.
+            tilt = math.degrees(math.asin(min(1.0, abs(float(c @ n_prior)))))
+            plausible = tr.ok and travel_on_road(tr.T, R, n_prior,
+                                                 tilt + p.max_direction_error_deg,
+                                                 self.cfg.allow_reverse)
             off = _angle_deg(tr.T, t) if tr.ok and known else 180.0
-            if tr.ok and (not by_direction or not est.ok or off > p.max_direction_error_deg):
+            if plausible and (not by_direction or not est.ok
+                              or off > p.max_direction_error_deg):
                 est, n = tr, n_prior
                 length, sigma0, T, free = tr.length, tr.sigma, tr.T, None
         if not est.ok:
@@ -233,6 +250,11 @@ class RoadPlaneScale:
             w.flag = WindowFlag.REJECTED
         w.speed, w.fused_sigma = fused.speed, fused.sigma
         self.windows.append(w.slim())
+        if w.flag is WindowFlag.OK and w.motion is not None and w.length > 0:
+            R_m, _, n_m = w.motion  # X2 = R_m X1 + T: the camera turned by R_m's inverse
+            self._turns.append((mid, -float(rot_to_rotvec(R_m) @ n_m), float(w.length)))
+        while self._turns and self._turns[0][0] < mid - self.pcfg.travel_seconds:
+            self._turns.pop(0)
         if w.flag is WindowFlag.OK and w.direction is not None:
             self._travel.append((mid, prior.R_wc @ w.direction))
             while self._travel and self._travel[0][0] < mid - self.pcfg.travel_seconds:
@@ -381,12 +403,22 @@ class RoadPlaneScale:
         H = self.K @ (Rf + np.outer(T * a, n) / self.h) @ self.Kinv
         self.flow.set_prediction(H / H[2, 2])
 
+    def _curvature(self) -> float:
+        """The path's recent curvature (1 / unit of h, positive turning right): the yaw about
+        the road normal over the length driven in the last travel_seconds; 0 with a straight
+        corridor."""
+        if self.pcfg.corridor != "path" or not self._turns:
+            return 0.0
+        length = sum(L for _, _, L in self._turns)
+        return sum(y for _, y, _ in self._turns) / length if length > 0 else 0.0
+
     def _normal_filter(self, n: np.ndarray) -> GroundNormalFilter:
         p = self.pcfg
         return GroundNormalFilter(n, p.normal_sigma_deg, p.normal_drift_deg, p.normal_gate)
 
     def _road_points(self, road: RoadCorrespondences, vo_start: np.ndarray,
-                     vo_end: np.ndarray, n: np.ndarray, R: np.ndarray, t: np.ndarray
+                     vo_end: np.ndarray, n: np.ndarray, R: np.ndarray, t: np.ndarray,
+                     curvature: float = 0.0
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """Normalised (M, 3) points at the window's start and end that are in the corridor
         and have texture along their motion, and the extra road points' start pixels among
@@ -408,7 +440,8 @@ class RoadPlaneScale:
         P0, P1 = np.vstack(parts0), np.vstack(parts1)
         x1 = np.c_[P0, np.ones(len(P0))] @ self.Kinv.T
         x2 = np.c_[P1, np.ones(len(P1))] @ self.Kinv.T
-        keep = corridor_mask(x1, n, self.h, p.corridor_width, p.corridor_length)
+        keep = corridor_mask(x1, n, self.h, p.corridor_width, p.corridor_length,
+                             curvature=curvature)
         if p.min_texture_along > 0:
             # a point on an edge that runs along its own motion (a lane line, whose image
             # runs towards the focus of expansion) cannot show how far it moved
@@ -425,11 +458,15 @@ class RoadPlaneScale:
         the cells seen to stand still, within the manual mask when there is one."""
         if self.flow is None:
             return
-        if (self._region_normal is not None and not self.still.changed
-                and float(self._region_normal @ n) > math.cos(math.radians(0.2))):
-            return
         p = self.pcfg
-        poly = corridor_polygon(self.K, n, p.corridor_width, p.corridor_length)
+        bend = self._curvature() * self.h  # per camera height, as the polygon is drawn
+        moved = 0.5 * abs(bend - self._region_bend) * p.corridor_length ** 2  # at the far end
+        if (self._region_normal is not None and not self.still.changed
+                and float(self._region_normal @ n) > math.cos(math.radians(0.2))
+                and moved < _REGION_BEND_H):
+            return
+        poly = corridor_polygon(self.K, n, p.corridor_width, p.corridor_length,
+                                curvature=bend)
         mask = polygon_mask(self.camera.width, self.camera.height, poly)
         still = self.still.cells()
         if still.any():
@@ -441,6 +478,7 @@ class RoadPlaneScale:
             mask &= self._manual_mask
         self.flow.set_region(mask)
         self._region_normal = n
+        self._region_bend = bend
         self.still.changed = False
 
 

@@ -37,10 +37,13 @@ class RoadCorrespondences:
 @dataclass(frozen=True)
 class WindowPrior:
     """What is known of the road before a window's motion: its normal (3,) in the window's
-    first camera (None before the first estimate) and that camera's orientation (3, 3)."""
+    first camera (None before the first estimate), that camera's orientation (3, 3), and the
+    path's recent curvature the road corridor bends by (1 / unit of the height, positive
+    turning right; 0 for a straight corridor)."""
 
     normal: np.ndarray | None
     R_wc: np.ndarray
+    curvature: float = 0.0
 
 
 @dataclass
