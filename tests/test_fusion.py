@@ -196,7 +196,7 @@ def test_raw_0005_fused_beats_gps_alone_and_vo_alone(raw_0005):
     m = a.mean(axis=0)
     assert m[2] < 0.7 * m[0] and m[2] < 0.45
     assert m[5] < 0.45 and m[5] < 0.7 * m[3]
-    assert m[7] < m[6]  # on the map too (no alignment): measured 1.6 against 3.0 m
+    assert m[7] < m[6]  # on the map too (no alignment): measured 1.6 against 3.3 m
 
 
 def test_raw_0005_mismatched_gps_is_detected(raw_0005, data_dir):

@@ -9,8 +9,8 @@ Driven by the pipeline (`VisualOdometry`), in this order:
   road points in the corridor ahead (`plane.robust_length`), and what the points say about
   the road normal;
 - `accept(...)`, in window order: the normal filter and the speed filter take the window, the
-  road region moves with the normal and loses what was seen to stand still; returns the
-  speed the window moved at (causal);
+  road region moves with the normal, bends as the path does and loses what was seen to stand
+  still; returns the speed the window moved at (causal);
 - `finish(frame_times)`: the smoothed speed of every frame, for the files and the final
   trajectory.
 
