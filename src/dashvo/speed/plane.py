@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TypeVar
 
 import numpy as np
 
@@ -70,6 +71,15 @@ def ground_axes(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return forward, np.cross(n, forward)
 
 
+_Distance = TypeVar("_Distance", float, np.ndarray)
+
+
+def path_offset(b: _Distance, curvature: float) -> _Distance:
+    """How far (unit of `b`) a path of `curvature` (1 / unit of `b`, positive to the right)
+    runs to the side at `b` ahead of where it points now: `curvature * b^2 / 2`."""
+    return 0.5 * curvature * b * b
+
+
 def corridor_mask(x1: np.ndarray, n: np.ndarray, h: float, half_width: float,
                   max_distance: float, min_distance: float = 0.0,
                   curvature: float = 0.0) -> np.ndarray:
@@ -78,12 +88,12 @@ def corridor_mask(x1: np.ndarray, n: np.ndarray, h: float, half_width: float,
     heights ahead of the point below the camera (distances in camera heights: the corridor
     does not depend on the unit of `h`). The centre line is the camera's line of sight laid on
     the road, bent by `curvature` (1 / unit of `h`, positive to the right) as the path of a
-    turn bends: `curvature * b^2 / 2` to the side at `b` ahead."""
+    turn bends (`path_offset`)."""
     forward, lateral = ground_axes(n)
     X = plane_points(x1, n, h) - h * np.asarray(n, dtype=np.float64)
     with np.errstate(invalid="ignore"):
         a, b = X @ lateral, X @ forward
-        a = a - 0.5 * curvature * b * b
+        a = a - path_offset(b, curvature)
         return (np.abs(a) < half_width * h) & (b < max_distance * h) & (b > min_distance * h)
 
 
@@ -100,7 +110,7 @@ def corridor_polygon(K: np.ndarray, n: np.ndarray, half_width: float, max_distan
               (half_width, min_distance), (-half_width, min_distance)]
     else:
         b = np.linspace(max_distance, min_distance, 9)
-        centre = 0.5 * curvature * b * b
+        centre = path_offset(b, curvature)
         ab = [(c + half_width, d) for c, d in zip(centre, b)] \
             + [(c - half_width, d) for c, d in zip(centre[::-1], b[::-1])]
     corners = [foot + d * forward + a * lateral for a, d in ab]

@@ -41,6 +41,7 @@ from dashvo.speed.plane import (
     normal_angles,
     normal_information,
     normal_perpendicular_to,
+    path_offset,
     plane_points,
     robust_length,
     robust_translation,
@@ -253,12 +254,10 @@ class RoadPlaneScale:
         if w.flag is WindowFlag.OK and w.motion is not None and w.length > 0:
             R_m, _, n_m = w.motion  # X2 = R_m X1 + T: the camera turned by R_m's inverse
             self._turns.append((mid, -float(rot_to_rotvec(R_m) @ n_m), float(w.length)))
-        while self._turns and self._turns[0][0] < mid - self.pcfg.travel_seconds:
-            self._turns.pop(0)
+        _expire(self._turns, mid - self.pcfg.travel_seconds)
         if w.flag is WindowFlag.OK and w.direction is not None:
             self._travel.append((mid, prior.R_wc @ w.direction))
-            while self._travel and self._travel[0][0] < mid - self.pcfg.travel_seconds:
-                self._travel.pop(0)
+            _expire(self._travel, mid - self.pcfg.travel_seconds)
         self.still.vote(w.still_xy, w.moving_xy)
         self._predict_from(w)
         if self.normal is not None:
@@ -460,7 +459,7 @@ class RoadPlaneScale:
             return
         p = self.pcfg
         bend = self._curvature() * self.h  # per camera height, as the polygon is drawn
-        moved = 0.5 * abs(bend - self._region_bend) * p.corridor_length ** 2  # at the far end
+        moved = abs(path_offset(p.corridor_length, bend - self._region_bend))  # at the far end
         if (self._region_normal is not None and not self.still.changed
                 and float(self._region_normal @ n) > math.cos(math.radians(0.2))
                 and moved < _REGION_BEND_H):
@@ -480,6 +479,12 @@ class RoadPlaneScale:
         self._region_normal = n
         self._region_bend = bend
         self.still.changed = False
+
+
+def _expire(recent: list, before: float) -> None:
+    """Drop the entries of `recent` (time first, in time order) older than `before` (s)."""
+    while recent and recent[0][0] < before:
+        recent.pop(0)
 
 
 def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
