@@ -1,5 +1,8 @@
 """The batched MOSSE bank on images with known shifts."""
 
+import subprocess
+import sys
+
 import cv2
 import numpy as np
 
@@ -80,22 +83,41 @@ def test_fast_paths_give_the_same_numbers_bit_for_bit():
     assert np.array_equal(divide_by_real(A, B), A / B)
 
 
-def test_inverse_transform_is_scipys_irfft2_bit_for_bit():
-    """The two-step inverse FFT is a speed-up only: for the power-of-two sizes, irfft2's numbers
-    exactly, over batch sizes and magnitudes; for another size, the same to rounding."""
+def test_transforms_are_scipys_bit_for_bit():
+    """The bank's FFTs are a loading and a speed-up only: scipy.fft's rfft2 exactly, and for
+    the power-of-two sizes irfft2's numbers exactly (for another size, the same to rounding),
+    over batch sizes and magnitudes; the inverse leaves its input alone unless told."""
     import scipy.fft as sfft
 
-    from dashvo.features.mosse import inverse_rfft2
+    from dashvo.features.fft import forward_rfft2, inverse_rfft2
 
     rng = np.random.default_rng(7)
     for size in (16, 32, 64):
         for n in (1, 3, 200):
             scale = np.float32(10.0 ** rng.uniform(-3, 5))
+            x = (rng.normal(size=(n, size, size)) * scale).astype(np.float32)
+            F = forward_rfft2(x)
+            assert F.dtype == np.complex64 and np.array_equal(F, sfft.rfft2(x, workers=1))
             X = ((rng.normal(size=(n, size, size // 2 + 1))
                   + 1j * rng.normal(size=(n, size, size // 2 + 1))) * scale).astype(np.complex64)
+            kept = X.copy()
             got = inverse_rfft2(X, size)
+            assert np.array_equal(X, kept)
             assert got.dtype == np.float32 and got.shape == (n, size, size)
             assert np.array_equal(got, sfft.irfft2(X, s=(size, size)))
+            assert np.array_equal(inverse_rfft2(X, size, overwrite=True), got)
     X = (rng.normal(size=(5, 24, 13)) + 1j * rng.normal(size=(5, 24, 13))).astype(np.complex64)
     ref = sfft.irfft2(X, s=(24, 24))
     assert np.allclose(inverse_rfft2(X, 24), ref, rtol=0, atol=1e-6 * np.abs(ref).max())
+
+
+def test_transforms_load_without_scipy_fft():
+    """In this install the transforms come from scipy's files, not through scipy.fft (which
+    would load scipy.special: 25 MB): where scipy moves them, this fails rather than a run
+    silently growing."""
+    code = ("import sys; from dashvo.features import fft; "
+            "print(fft.SOURCE, sorted(m for m in sys.modules if m.startswith('scipy')))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "scipy files []"

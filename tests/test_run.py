@@ -147,3 +147,19 @@ def test_tracking_loss_mid_sequence_is_reported_and_recovers(data_dir, tmp_path)
     assert 18 <= gap.start_frame <= 26 and gap.end_frame <= 36
     after = [r for r in result.records if r.frame > gap.end_frame]
     assert after and after[-1].pose[2, 3] > result.records[gap.start_frame].pose[2, 3]
+
+
+def test_a_plain_run_does_not_load_scipy(data_dir):
+    """scipy (with scipy.special, 25 MB of resident memory) is for the gyro and the GPS fusion
+    only: a metric run with the road-plane scale, its files and its plots, loads none of it."""
+    code = (
+        "import sys, tempfile, dashvo\n"
+        "with tempfile.TemporaryDirectory() as d:\n"
+        f"    dashvo.run({str(data_dir / 'kitti' / 'snippet_a')!r}, out=d + '/out',\n"
+        "               options=dashvo.RunOptions(camera_height=1.65, max_frames=15))\n"
+        "print(sorted(m for m in sys.modules if m.split('.')[0] == 'scipy'))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip().splitlines()[-1] == "[]"

@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
-import scipy.fft as sfft  # several times faster than numpy.fft on float32 batches
+
+from dashvo.features.fft import forward_rfft2, inverse_rfft2
 
 _EPS = 1e-5
 # log(1 + v) of every grey level: patches of a uint8 image are whole grey levels, so Bolme's
@@ -30,19 +31,7 @@ def gaussian_target(size: int, sigma: float) -> np.ndarray:
     (size, size // 2 + 1) complex64."""
     r = np.arange(size, dtype=np.float32) - size // 2
     g = np.exp(-(r[:, None] ** 2 + r[None, :] ** 2) / (2 * sigma * sigma)).astype(np.float32)
-    return sfft.rfft2(g).astype(np.complex64)
-
-
-def inverse_rfft2(spectra: np.ndarray, size: int) -> np.ndarray:
-    """(N, size, size) float32 responses from half spectra (N, size, size // 2 + 1) complex64:
-    scipy's irfft2 in its own two steps, a complex inverse along axis 1, then the real inverse
-    along axis 2. Called as irfft2, scipy 1.17 took 2.8 times as long on the bank's batches
-    (1.6 against 0.58 ms for 200 patches of 32 px here). For a power-of-two `size` the
-    numbers are irfft2's bit for bit (its one scaling by 1 / size^2 and these two by 1 / size
-    are exact); for other sizes they agree to rounding."""
-    rows = sfft.ifft(spectra, axis=1, workers=1)
-    return sfft.irfft(rows, n=size, axis=2, workers=1, overwrite_x=True).astype(
-        np.float32, copy=False)
+    return forward_rfft2(g[None])[0]
 
 
 def extract_patches(image: np.ndarray, centres: np.ndarray, size: int) -> np.ndarray:
@@ -107,8 +96,7 @@ class MosseBank:
 
     def _spectra(self, image: np.ndarray, centres: np.ndarray) -> np.ndarray:
         patches = preprocess(extract_patches(image, centres, self.size), self.window)
-        # one worker: the second core is busy with the motion thread and the decoder
-        return sfft.rfft2(patches, workers=1)
+        return forward_rfft2(patches)
 
     def init(self, slots: np.ndarray, image: np.ndarray, centres: np.ndarray) -> None:
         """Learn fresh filters for `slots` from the patches at `centres` (N, 2)."""
@@ -139,7 +127,7 @@ class MosseBank:
         rounds = max(1, iterations)
         for i in range(rounds):
             F = self._spectra(image, centres + total)
-            resp = inverse_rfft2(F * H, s)
+            resp = inverse_rfft2(F * H, s, overwrite=True)
             last = i == rounds - 1
             step, psr = self._peak(resp, with_psr=last)
             total += step
