@@ -290,3 +290,26 @@ def test_the_corridor_setting_is_checked():
     cfg.plane.corridor = "curved"
     with pytest.raises(ConfigError, match="speed.plane.corridor"):
         cfg.validate()
+
+
+def test_projection_distances_are_the_stacked_forms_bit_for_bit():
+    """The coordinate-by-coordinate distances give the numbers of the (K, N, 3) form they
+    replace, including points moved behind the camera and rows of NaN (off the road)."""
+    from dashvo.speed.plane import _projection_distances
+
+    rng = np.random.default_rng(3)
+    P = rng.normal(size=(90, 3))
+    P[:, 2] = np.abs(P[:, 2]) + 0.5
+    P[5] = np.nan
+    x2 = np.c_[rng.normal(size=(90, 2)) * 0.3, np.ones(90)]
+    T = rng.normal(size=(64, 3)) * 0.4
+    T[:8, 2] = -100.0  # every point behind the camera
+    for behind in (np.nan, np.inf):
+        Q = P[None] + T[:, None, :]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ref = np.linalg.norm(x2[None, :, :2] - Q[..., :2] / Q[..., 2:3], axis=2) * 463.0
+        ref = np.where(Q[..., 2] > 0, ref, behind)
+        got = _projection_distances(P, x2, T, 463.0, behind)
+        assert np.array_equal(got, ref, equal_nan=True)
+        assert np.array_equal(got[:, 5], np.full(64, behind), equal_nan=True)  # off the road
+        assert np.array_equal(got[:8], np.full((8, 90), behind), equal_nan=True)
