@@ -121,3 +121,17 @@ def test_transforms_load_without_scipy_fft():
                           timeout=120)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "scipy files []"
+
+
+def test_transforms_without_the_light_path_are_the_same(monkeypatch):
+    """Where scipy keeps its pocketfft elsewhere, scipy.fft is called: the same numbers."""
+    from dashvo.features import fft
+
+    rng = np.random.default_rng(11)
+    x = rng.normal(size=(7, 32, 32)).astype(np.float32)
+    X = (rng.normal(size=(7, 32, 17)) + 1j * rng.normal(size=(7, 32, 17))).astype(np.complex64)
+    light = fft.forward_rfft2(x), fft.inverse_rfft2(X, 32), fft.inverse_rfft2(X.copy(), 32, True)
+    monkeypatch.setattr(fft, "_pfft", None)
+    assert np.array_equal(fft.forward_rfft2(x), light[0])
+    assert np.array_equal(fft.inverse_rfft2(X, 32), light[1])
+    assert np.array_equal(fft.inverse_rfft2(X.copy(), 32, True), light[2])

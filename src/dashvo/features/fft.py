@@ -4,9 +4,9 @@ On the bank's float32 batches (200 patches of 32 px a call, several calls a fram
 takes 5 to 10 times as long as scipy.fft. But `import scipy.fft` loads scipy.special with it:
 25 MB of a run's resident memory (a tenth of a 4K run's peak) and 0.6 s of its start. The
 transforms themselves are one pybind11 module that needs NumPy only, `pypocketfft`; it is
-loaded here from scipy's own files (0.5 MB), and where scipy keeps it elsewhere, from
-scipy.fft. Either way it is the same compiled code called the same way as scipy.fft.rfft2,
-ifft and irfft call it: the numbers are scipy's bit for bit (tests/test_mosse.py). ducc0, the
+loaded here from scipy's own files (0.5 MB); where scipy keeps it elsewhere, scipy.fft's
+rfft2, ifft and irfft are called instead. Either way it is the same compiled code, called the
+same way: the numbers are scipy's bit for bit (tests/test_mosse.py). ducc0, the
 same author's successor library, was measured too: as fast and as light, but its rounding
 differs, and the figures of bench/accuracy.py move with the tracks (one seed's GoPro speed
 correlation 0.63 -> 0.28): a change of numbers that buys nothing here.
@@ -22,8 +22,8 @@ from types import ModuleType
 import numpy as np
 
 
-def _load_pocketfft() -> tuple[ModuleType, str]:
-    """scipy's `pypocketfft` extension and where it came from ("scipy files" or "scipy.fft")."""
+def _load_pocketfft() -> ModuleType | None:
+    """scipy's `pypocketfft` extension from its file, or None where scipy keeps it elsewhere."""
     spec = importlib.util.find_spec("scipy")  # finds the package without importing it
     for folder in (spec.submodule_search_locations or []) if spec else []:
         for suffix in importlib.machinery.EXTENSION_SUFFIXES:
@@ -40,19 +40,23 @@ def _load_pocketfft() -> tuple[ModuleType, str]:
                 loader.exec_module(module)
             except ImportError:
                 continue
-            return module, "scipy files"
-    from scipy.fft._pocketfft import pypocketfft
-
-    return pypocketfft, "scipy.fft"
+            return module
+    return None
 
 
-_pfft, SOURCE = _load_pocketfft()
+_pfft = _load_pocketfft()
+SOURCE = "scipy files" if _pfft is not None else "scipy.fft"
 
 
 def forward_rfft2(patches: np.ndarray) -> np.ndarray:
     """Half spectra (N, s, s // 2 + 1) complex64 of real patches (N, s, s) float32: what
     scipy.fft.rfft2(patches, workers=1) gives."""
-    return _pfft.r2c(np.asarray(patches, dtype=np.float32), (1, 2), True, 0, None, 1)
+    x = np.asarray(patches, dtype=np.float32)
+    if _pfft is None:
+        import scipy.fft
+
+        return scipy.fft.rfft2(x, workers=1)
+    return _pfft.r2c(x, (1, 2), True, 0, None, 1)
 
 
 def inverse_rfft2(spectra: np.ndarray, size: int, overwrite: bool = False) -> np.ndarray:
@@ -64,5 +68,10 @@ def inverse_rfft2(spectra: np.ndarray, size: int, overwrite: bool = False) -> np
     exact); for other sizes they agree to rounding. `overwrite`: `spectra` is a temporary the
     first step may write its result into."""
     spectra = np.asarray(spectra, dtype=np.complex64)
+    if _pfft is None:
+        import scipy.fft
+
+        rows = scipy.fft.ifft(spectra, axis=1, workers=1, overwrite_x=overwrite)
+        return scipy.fft.irfft(rows, n=size, axis=2, workers=1, overwrite_x=True)
     rows = _pfft.c2c(spectra, (1,), False, 2, spectra if overwrite else None, 1)
     return _pfft.c2r(rows, (2,), size, False, 2, None, 1)
