@@ -1,7 +1,7 @@
 """GPS fusion measured: KITTI raw_0005 with a degraded consumer GPS, and the GoPro walks.
 
     DASHVO_DATA=../shared/data python bench/fusion.py [--seeds 0,1,2,3,4,5] [--noise 2.5]
-        [--rate 1] [--gap 4] [--outliers 0] [--unit-free] [--gopro]
+        [--rate 1] [--gap 4] [--outliers 0] [--unit-free] [--gopro] [--scale-prior known]
 
 raw_0005 (91 frames, 9.3 s, 33.6 m). Ground truth: the left camera's path in local east-north-
 up metres, from the OXTS positions and attitudes and the camera-IMU calibration (it matches
@@ -133,8 +133,11 @@ def kitti(args, data: Path) -> None:
                                   args.outliers)
         inside = (t > gap[0]) & (t < gap[1])
         gps_alone = np.column_stack([np.interp(t, tg, g[:, c]) for c in range(3)])
-        fus = fuse_gps(t, p, R, tg, g, gps_sigmas(len(tg), None, FusionOptions()),
-                       metric=unit == "m", speed=speed)
+        # KITTI's calibration and camera height are known: `dashvo run --fuse gps` trusts such
+        # a scale more (FusionOptions.for_scale)
+        opts = FusionOptions().for_scale(args.scale_prior == "known")
+        fus = fuse_gps(t, p, R, tg, g, gps_sigmas(len(tg), None, opts),
+                       metric=unit == "m", speed=speed, options=opts)
         if not fus.fused:
             print(f"{seed:>4} not fused: {fus.status.value}: {fus.reason}")
             continue
@@ -200,6 +203,9 @@ def main() -> None:
     ap.add_argument("--unit-free", action="store_true",
                     help="the VO without the camera height: the scale from the GPS alone")
     ap.add_argument("--gopro", action="store_true", help="the GoPro walks too")
+    ap.add_argument("--scale-prior", choices=("known", "guessed"), default="known",
+                    help="the metric VO's scale prior: KITTI's calibration and height (known, "
+                    "what dashvo run takes here) or that of a guessed camera or height")
     args = ap.parse_args()
     data = Path(os.environ.get("DASHVO_DATA", "../shared/data"))
     kitti(args, data)

@@ -166,9 +166,12 @@ def raw_0005(data_dir):
 
 
 def test_raw_0005_fused_beats_gps_alone_and_vo_alone(raw_0005):
-    """bench/fusion.py's figures, seeds 0-5 (2.5 m RMS, 1 Hz, a 4 s dropout). Measured
-    (se3 ATE, m; 18 December, the path-bent road corridor): GPS alone 1.30-3.24, VO alone
-    0.47, fused 0.35-0.45; in the dropout GPS 0.50-1.86, VO 0.37-0.39, fused 0.36-0.39.
+    """bench/fusion.py's figures, seeds 0-5 (2.5 m RMS, 1 Hz, a 4 s dropout), with the scale
+    prior of a known camera and height (what `dashvo run --fuse gps` takes for KITTI).
+    Measured (se3 ATE, m; 18 December): GPS alone 1.30-3.24, VO alone 0.47, fused 0.37-0.46
+    (0.35-0.45 with the prior of a guessed camera, which fits seeds 6 and 8 at 0.81 and
+    0.97 m: 0.56 and 0.60 m now); in the dropout GPS 0.50-1.86, VO 0.37-0.39, fused
+    0.34-0.37.
     Bounds: each seed below both overall (the closest: 0.45 against 0.47 m) and below the
     GPS in the dropout; the mean below 0.7 of the GPS's and below 0.45 m, overall and in the
     dropout. Through a dropout the fused track is the VO's motion, so there it is as good as
@@ -182,8 +185,9 @@ def test_raw_0005_fused_beats_gps_alone_and_vo_alone(raw_0005):
         tg, g, gap = bf.degraded_gps(t, truth, seed, 2.5, 1.0, 4.0, 0)
         inside = (t > gap[0]) & (t < gap[1])
         gps_alone = np.column_stack([np.interp(t, tg, g[:, c]) for c in range(3)])
-        f = fuse_gps(t, p, R, tg, g, gps_sigmas(len(tg), None, FusionOptions()),
-                     metric=True, speed=speed)
+        opts = FusionOptions().for_scale(True)
+        f = fuse_gps(t, p, R, tg, g, gps_sigmas(len(tg), None, opts), metric=True,
+                     speed=speed, options=opts)
         assert f.fused, (seed, f.reason)
         rows.append([bf.ate(gps_alone, truth), bf.ate(p, truth), bf.ate(f.positions, truth),
                      bf.ate(gps_alone, truth, inside), bf.ate(p, truth, inside),
@@ -235,6 +239,21 @@ def test_raw_0005_fused_files(raw_0005, tmp_path):
     enu = track_enu(load_gps_track(drive / "track.gpx"))
     assert run.summary["path_length_m"] == pytest.approx(
         float(np.linalg.norm(np.diff(enu[:, :2], axis=0), axis=1).sum()), rel=0.05)
+
+
+def test_the_scale_prior_follows_what_the_run_knows(data_dir):
+    """A calibrated camera with a height in metres is trusted more (5 %) than a field-of-view
+    guess (15 %), and the summary says which prior the fusion took."""
+    import dashvo
+
+    drive = data_dir / "kitti/raw_0005"
+    for extra, sigma in (({}, 0.05), ({"fov": 90.0}, 0.15)):
+        r = dashvo.run(drive, options=dashvo.RunOptions(
+            camera_height=1.65, gps=str(drive / "track.gpx"), fuse="gps", **extra))
+        assert r.fusion is not None and r.fusion["status"] == "fused"
+        assert r.fusion["scale_prior_sigma"] == sigma
+    assert FusionOptions().for_scale(False) == FusionOptions()
+    assert FusionOptions(known_scale_sigma=0.02).for_scale(True).metric_scale_sigma == 0.02
 
 
 def test_footage_without_gps_gives_a_warning_and_the_vo(data_dir, tmp_path):

@@ -42,13 +42,15 @@ def run_gps_fusion(gps_source: str | os.PathLike, times: np.ndarray, positions: 
                    rotations: np.ndarray, *, metric: bool, speed: np.ndarray | None = None,
                    lost: np.ndarray | None = None, out_dir: str | os.PathLike | None = None,
                    time_offset: float = 0.0, options: FusionOptions | None = None,
-                   track: GpsTrack | None = None) -> FusionRun:
+                   track: GpsTrack | None = None, scale_known: bool = False) -> FusionRun:
     """Fuse a VO run (times (N,) s, positions (N, 3), rotations (N, 3, 3) camera-to-world,
     metres when `metric`; speed (N,) per s or None; lost (N,) bool where the VO lost track)
     with the GPS of `gps_source` (a GoPro video, raw GPMF, GPX or CSV; see
     `dashvo.telemetry.gpx.load_gps_track`), and write the fused files into `out_dir` when
-    given. Never raises DashvoError for the GPS itself."""
-    o = options or FusionOptions()
+    given. `scale_known`: the metric VO's camera and height are known, not guessed (its scale
+    is trusted more: `FusionOptions.for_scale`). Never raises DashvoError for the GPS
+    itself."""
+    o = (options or FusionOptions()).for_scale(scale_known and metric)
     try:
         gps = track if track is not None else load_gps_track(gps_source,
                                                              time_offset=time_offset)
@@ -62,6 +64,8 @@ def run_gps_fusion(gps_source: str | os.PathLike, times: np.ndarray, positions: 
                    gps_sigmas(len(gps), gps.dop, o), metric=metric, speed=speed, lost=lost,
                    options=o)
     summ = fusion_summary(fus, gps, gps_source)
+    if metric:
+        summ["scale_prior_sigma"] = o.metric_scale_sigma
     if not fus.fused:
         return FusionRun(summ, warnings=[f"GPS not fused ({fus.status.value}), the result is "
                                          f"the VO alone: {fus.reason}"], fusion=fus)

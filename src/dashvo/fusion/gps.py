@@ -25,7 +25,7 @@ agree with its scale; otherwise the result says why and holds no fused path.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import Enum
 
 import numpy as np
@@ -63,7 +63,13 @@ class FusionOptions:
     vo_step_floor_m: float = 0.02
     heading_walk_deg: float = 1.0  # VO heading drift, deg per sqrt(s)
     scale_walk: float = 0.03  # VO log-scale drift per sqrt(s)
-    metric_scale_sigma: float = 0.15  # a metric VO's own scale, log
+    # A metric VO's own scale (log, 1-sigma over the run): 0.15 where its camera or its
+    # height is a guess (a field of view, a height preset); `known_scale_sigma` where both
+    # are known (a camera file or a sequence's calibration, a height given in metres): the
+    # road-plane scale's path lengths on the shared KITTI drives are -2.6 to +4.4 % off, and
+    # a measured height adds a few percent of its own. `for_scale` picks one.
+    metric_scale_sigma: float = 0.15
+    known_scale_sigma: float = 0.05
     tilt_sigma_deg: float = 10.0  # the first camera's tilt against gravity
     lost_step_sigma_m: float = 50.0  # a segment where the VO lost track
     gps_sigma_m: float = 2.5  # per horizontal axis when the GPS gives no DOP
@@ -79,6 +85,11 @@ class FusionOptions:
     max_median_sigmas: float = 3.0  # the similarity's median distance, in GPS sigmas
     min_inlier_share: float = 0.5
     metric_scale_range: tuple[float, float] = (0.67, 1.5)  # GPS / metric VO length
+
+    def for_scale(self, known: bool) -> FusionOptions:
+        """These options with the scale prior of a metric VO whose camera and height are
+        `known` (`known_scale_sigma`), or not (`metric_scale_sigma` as it is)."""
+        return replace(self, metric_scale_sigma=self.known_scale_sigma) if known else self
 
 
 @dataclass
