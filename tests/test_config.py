@@ -17,9 +17,11 @@ def test_default_is_the_paper_preset():
 
 def test_toml_overrides_and_round_trip(tmp_path):
     p = tmp_path / "c.toml"
-    p.write_text('[motion]\nestimator = "ransac"\ninterval = 4\n[detect]\nfast_threshold = 20\n')
+    p.write_text('[motion]\nestimator = "ransac"\ninterval = 4\n[detect]\nfast_threshold = 20\n'
+                 '[gps_fusion]\nscale_prior = "guessed"\n')
     cfg = load_config(p)
     assert cfg.motion.estimator == "ransac" and cfg.motion.interval == 4
+    assert cfg.gps_fusion.scale_prior == "guessed"
     assert cfg.detect.fast_threshold == [20]
     p2 = tmp_path / "back.toml"
     p2.write_text(config_to_toml(cfg))
@@ -34,6 +36,7 @@ def test_toml_overrides_and_round_trip(tmp_path):
     ("[motion]\nspread = 'cluster'\n", "motion.spread"),
     ("[motion]\nbucket_max = 0\n", "bucket_max"),
     ("[motion]\nseed = -1\n", "motion.seed"),
+    ("[gps_fusion]\nscale_prior = 'sure'\n", "gps_fusion.scale_prior"),
     ("[motion\n", "not valid TOML"),
 ])
 def test_bad_config_files(tmp_path, text, message):

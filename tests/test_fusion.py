@@ -243,11 +243,15 @@ def test_raw_0005_fused_files(raw_0005, tmp_path):
 
 def test_the_scale_prior_follows_what_the_run_knows(data_dir):
     """A calibrated camera with a height in metres is trusted more (5 %) than a field-of-view
-    guess (15 %), and the summary says which prior the fusion took."""
+    guess (15 %) unless the configuration says the height is a guess
+    (`gps_fusion.scale_prior`), and the summary says which prior the fusion took."""
     import dashvo
+    from dashvo.config import Config, ScalePrior
 
     drive = data_dir / "kitti/raw_0005"
-    for extra, sigma in (({}, 0.05), ({"fov": 90.0}, 0.15)):
+    guessed = Config()
+    guessed.gps_fusion.scale_prior = ScalePrior.GUESSED
+    for extra, sigma in (({}, 0.05), ({"fov": 90.0}, 0.15), ({"config": guessed}, 0.15)):
         r = dashvo.run(drive, options=dashvo.RunOptions(
             camera_height=1.65, gps=str(drive / "track.gpx"), fuse="gps", **extra))
         assert r.fusion is not None and r.fusion["status"] == "fused"

@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from dashvo.camera.model import CameraModel
-from dashvo.config import Config
+from dashvo.config import Config, ScalePrior
 from dashvo.errors import DashvoError
 from dashvo.evaluation.alignment import AlignMode
 from dashvo.fusion import FUSION_OUTPUTS
@@ -257,10 +257,11 @@ def _fuse_gps(input: str | os.PathLike, o: RunOptions, result: RunResult,
     source = input if o.gps_auto else o.gps
     assert source is not None
     lost = np.array([r.state == "lost" for r in pipe.records])
-    # the metric scale is trusted more with a calibrated camera and a height in metres than
-    # with a field-of-view guess or a height preset
+    prior = pipe.config.gps_fusion.scale_prior
     height_source = result.speed.settings.get("height_source", "") if result.speed else ""
-    scale_known = not pipe.camera.is_guess and not str(height_source).startswith("preset")
+    scale_known = prior is ScalePrior.KNOWN or (
+        prior is ScalePrior.AUTO and not pipe.camera.is_guess
+        and not str(height_source).startswith("preset"))
     fused = run_gps_fusion(source, pipe.times, pipe.positions, result.poses[:, :3, :3],
                            metric=pipe.unit == "m", speed=speed, lost=lost, out_dir=stage,
                            scale_known=scale_known)

@@ -163,6 +163,24 @@ class ImuConfig:
     bias_significance: float = 3.0
 
 
+class ScalePrior(StrEnum):
+    """How far `--fuse gps` trusts a metric VO's own scale against the GPS. AUTO: as KNOWN with
+    a calibrated camera (a camera file, a sequence's own calibration) and a height in metres,
+    as GUESSED with a field-of-view guess or a height preset; KNOWN: 5 % over the run
+    (`FusionOptions.known_scale_sigma`); GUESSED: 15 % (`metric_scale_sigma`)."""
+
+    AUTO = "auto"
+    KNOWN = "known"
+    GUESSED = "guessed"
+
+
+@dataclass
+class GpsFusionConfig:
+    """`--fuse gps` (dashvo.fusion.gps)."""
+
+    scale_prior: ScalePrior = ScalePrior.AUTO
+
+
 @dataclass
 class Config:
     """The whole pipeline's configuration."""
@@ -173,6 +191,7 @@ class Config:
     motion: MotionConfig = field(default_factory=MotionConfig)
     speed: SpeedConfig = field(default_factory=SpeedConfig)
     imu: ImuConfig = field(default_factory=ImuConfig)
+    gps_fusion: GpsFusionConfig = field(default_factory=GpsFusionConfig)
 
     # C901 (complexity) accepted: a flat list of independent checks
     def validate(self) -> Config:  # noqa: C901
@@ -214,6 +233,8 @@ class Config:
         if self.input.process_width < 64:
             raise ConfigError("input.process_width must be at least 64 px")
         self.imu.use = one_of("imu.use", self.imu.use, PriorUse)
+        self.gps_fusion.scale_prior = one_of("gps_fusion.scale_prior",
+                                             self.gps_fusion.scale_prior, ScalePrior)
         self.speed.validate()
         return self
 
