@@ -27,6 +27,7 @@ import numpy as np
 
 import dashvo
 from dashvo.speed import road_scale
+from dashvo.trajectory.poses import path_length
 
 
 def gt_direction(poses: np.ndarray, times: np.ndarray, t0: float, t1: float) -> np.ndarray:
@@ -66,7 +67,7 @@ def run(drive: Path, seed: int, oracle: bool) -> tuple[float, float, float]:
     finally:
         road_scale.RoadPlaneScale.measure = measure  # type: ignore[method-assign]
     n = min(len(poses), len(r.positions))
-    ref_len = float(np.linalg.norm(np.diff(poses[:n, :, 3], axis=0), axis=1).sum())
+    ref_len = path_length(poses[:n, :, 3])
     ev = r.evaluation.result if r.evaluation is not None else None
     t_err = ev.kitti.t_err_pct if ev is not None else math.nan
     return 100.0 * (r.path_length / ref_len - 1.0), t_err, float(np.median(elevations))

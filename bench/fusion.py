@@ -127,15 +127,15 @@ def kitti(args, data: Path) -> None:
             f" | in gap: {'GPS':>6} {'GPS abs':>7} {vo:>6} {'fused':>6} {'fus abs':>7}"
             f" | scale")
     print(head)
+    # KITTI's calibration and camera height are known: `dashvo run --fuse gps` trusts such a
+    # scale more (FusionOptions.for_scale)
+    opts = FusionOptions().for_scale(args.scale_prior == "known")
     rows = []
     for seed in args.seeds:
         tg, g, gap = degraded_gps(t, truth, seed, args.noise, args.rate, args.gap,
                                   args.outliers)
         inside = (t > gap[0]) & (t < gap[1])
         gps_alone = np.column_stack([np.interp(t, tg, g[:, c]) for c in range(3)])
-        # KITTI's calibration and camera height are known: `dashvo run --fuse gps` trusts such
-        # a scale more (FusionOptions.for_scale)
-        opts = FusionOptions().for_scale(args.scale_prior == "known")
         fus = fuse_gps(t, p, R, tg, g, gps_sigmas(len(tg), None, opts),
                        metric=unit == "m", speed=speed, options=opts)
         if not fus.fused:

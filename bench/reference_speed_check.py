@@ -27,6 +27,7 @@ import numpy as np
 import dashvo
 from dashvo.camera.io import read_camera
 from dashvo.evaluation.kitti import kitti_odometry
+from dashvo.trajectory.poses import path_length
 
 _LK_WINDOW, _LK_LEVELS = (21, 21), 4
 
@@ -101,8 +102,9 @@ def main() -> None:
         images.append(np.asarray(image))
     K = read_camera(drive / "calib.txt", (images[0].shape[1], images[0].shape[0])).K
     steps = np.linalg.norm(np.diff(poses[:, :, 3], axis=0), axis=1)
+    first = equal_steps(poses)
     print(f"{args.drive}: reference step at frame 1 {steps[0]:.3f} m; the first "
-          f"{equal_steps(poses)} steps equal it within 0.5 %")
+          f"{first} steps equal it within 0.5 %")
     print(f"{'frame':>5} {'images':>8} {'reference':>10} {'points':>7} "
           f"{'speed / frame 1: images':>24} {'reference':>10}")
     v_img = v_ref = 1.0
@@ -111,7 +113,6 @@ def main() -> None:
         g = steps[a + 1] / steps[a]
         v_img, v_ref = v_img * r, v_ref * g
         print(f"{a + 2:>5} {r:>8.4f} {g:>10.4f} {n:>7} {v_img:>24.3f} {v_ref:>10.3f}")
-    first = equal_steps(poses)
     with tempfile.TemporaryDirectory() as tmp:
         cfg = Path(tmp) / "seed.toml"
         cfg.write_text(f"[motion]\nseed = {args.seed}\n[speed]\nseed = {args.seed}\n")
@@ -122,8 +123,8 @@ def main() -> None:
     est = run.poses[:n]
     for start in (0, first):
         e = kitti_odometry(gt[start:], est[start:])
-        ref_len = steps[start:n - 1].sum()
-        est_len = np.linalg.norm(np.diff(est[start:, :3, 3], axis=0), axis=1).sum()
+        ref_len = path_length(poses[start:n, :, 3])
+        est_len = path_length(est[start:, :3, 3])
         print(f"dashvo from frame {start}: KITTI t_err {e.t_err_pct:.2f} %, "
               f"path {100 * (est_len / ref_len - 1):+.2f} % ({ref_len:.1f} m of reference)")
 

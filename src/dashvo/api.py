@@ -258,10 +258,10 @@ def _fuse_gps(input: str | os.PathLike, o: RunOptions, result: RunResult,
     assert source is not None
     lost = np.array([r.state == "lost" for r in pipe.records])
     prior = pipe.config.gps_fusion.scale_prior
-    height_source = result.speed.settings.get("height_source", "") if result.speed else ""
+    # a height in metres (the option or speed.camera_height), not a preset: resolve_height's order
+    height_given = o.camera_height is not None or pipe.config.speed.camera_height > 0
     scale_known = prior is ScalePrior.KNOWN or (
-        prior is ScalePrior.AUTO and not pipe.camera.is_guess
-        and not str(height_source).startswith("preset"))
+        prior is ScalePrior.AUTO and not pipe.camera.is_guess and height_given)
     fused = run_gps_fusion(source, pipe.times, pipe.positions, result.poses[:, :3, :3],
                            metric=pipe.unit == "m", speed=speed, lost=lost, out_dir=stage,
                            scale_known=scale_known)
