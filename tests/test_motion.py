@@ -162,6 +162,25 @@ def test_usac_lmeds_keeps_opencvs_inlier_rule():
     assert abs(inl[bad].mean() - mask.ravel()[bad].mean()) < 0.1
 
 
+def test_usac_lmeds_draws_as_many_samples_as_opencvs_lmeds():
+    """motion.lmeds_hypotheses = 0 draws OpenCV's LMedS count (ptsetreg.cpp's rule: 134 at
+    0.999, 89 at 0.99): the same model as asking for that many, another with more."""
+    from dashvo.motion.lmeds import find_essential_lmeds, opencv_lmeds_samples
+
+    assert opencv_lmeds_samples(0.999) == 134 and opencv_lmeds_samples(0.99) == 89
+    R = rotvec_to_rot(np.radians([0.2, 1.0, 0.1]))
+    p0, p1 = two_views(R, np.array([0.1, 0.0, 1.0]), noise=0.8, seed=6)
+    default, _ = find_essential_lmeds(p0, p1, K)
+    same, _ = find_essential_lmeds(p0, p1, K, 134)
+    more, _ = find_essential_lmeds(p0, p1, K, 300)
+    assert default is not None and same is not None and more is not None
+    assert np.array_equal(default, same) and not np.array_equal(default, more)
+    m = estimate_motion(p0, p1, K, MotionConfig(estimator="usac-lmeds", refine=False))
+    m134 = estimate_motion(p0, p1, K, MotionConfig(estimator="usac-lmeds", refine=False,
+                                                   lmeds_hypotheses=134))
+    assert np.array_equal(m.R, m134.R)
+
+
 @pytest.mark.parametrize("estimator", ["lmeds", "usac-lmeds"])
 def test_seed_draws_other_samples_and_keeps_inliers_on_their_points(estimator):
     """motion.seed: other samples (OpenCV's LMedS sees the points in another order), the

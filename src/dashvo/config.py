@@ -79,11 +79,13 @@ class MotionConfig:
     interval_s: float = 0.15  # with interval = 0: n = round(fps * interval_s), at least 1
     # "lmeds" (paper): cv2.findEssentialMat's LMedS (134 samples, 0.3 ms each in its
     # five-point solver); "usac-lmeds": least median of squares over `lmeds_hypotheses`
-    # samples of USAC's five-point solver (dashvo.motion.lmeds: a fifth of the time, lower
-    # rotation errors per window on the KITTI drives, but tipped further by a dense cluster
-    # on a moving object: tests/test_motion.py, README); "ransac", "magsac"
+    # samples of USAC's five-point solver (dashvo.motion.lmeds: a sixth of the time; end to
+    # end over ten seeds better in 9 of bench/accuracy.py's 16 figures, worse in 7, the GoPro
+    # walk's speed r most: README); "ransac", "magsac"
     estimator: str = "lmeds"
-    lmeds_hypotheses: int = 300
+    # usac-lmeds's five-point samples; 0: as many as OpenCV's LMedS draws at `confidence`
+    # (134 at 0.999). The gyro's two-point translation fit draws 300 of its own.
+    lmeds_hypotheses: int = 0
     # The robust fit's samples, the same every run with one seed: usac-lmeds's generator
     # state; for OpenCV's estimators (their generator is fixed) the order the points are
     # given in, 0 = as tracked. End-to-end figures move with it (bench/accuracy.py --seeds).
@@ -220,8 +222,8 @@ class Config:
         if m.estimator not in ("lmeds", "usac-lmeds", "ransac", "magsac"):
             raise ConfigError("motion.estimator: lmeds, usac-lmeds, ransac or magsac, not "
                               f"{m.estimator!r}")
-        if m.lmeds_hypotheses < 1:
-            raise ConfigError("motion.lmeds_hypotheses must be at least 1")
+        if m.lmeds_hypotheses < 0:
+            raise ConfigError("motion.lmeds_hypotheses must be 0 (OpenCV's count) or more")
         if m.seed < 0:
             raise ConfigError("motion.seed must be 0 or more")
         if m.spread not in ("bucket", "all"):

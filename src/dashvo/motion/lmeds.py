@@ -7,16 +7,29 @@ solver is an order of magnitude faster. Here USAC draws the samples and keeps th
 whose median squared Sampson error over all points is least (its LMedS score; no local
 optimisation, no polishing, and a threshold too small to end the sampling early, so every
 one of `hypotheses` samples is tried), and the inliers are chosen by OpenCV's LMedS rule: a
-squared error within (2.5 * 1.4826 * (1 + 5 / (n - 5)) * sqrt(median))^2. The same method as
-OpenCV's LMedS, with more samples for a fifth of the time.
+squared error within (2.5 * 1.4826 * (1 + 5 / (n - 5)) * sqrt(median))^2. By default as many
+samples as OpenCV's LMedS draws (`opencv_lmeds_samples`): the same method, a sixth of the time.
+More samples are not better: on a dense cluster of features on a moving object, the least
+median can be the cluster's motion, and more samples find it more often (bench/motion.py
+--cluster: largest yaw error 0.16 deg with 134 samples, 0.33 with 300, 1.6 with 1000).
 """
 
 from __future__ import annotations
+
+import math
 
 import cv2
 import numpy as np
 
 _TINY_THRESHOLD_PX = 1e-3  # USAC's termination counts inliers at this: none, so no early stop
+_OPENCV_OUTLIER_SHARE = 0.45  # the share OpenCV's LMedS sizes its sample count for
+
+
+def opencv_lmeds_samples(confidence: float, model_points: int = 5) -> int:
+    """The number of samples OpenCV's LMedS draws at `confidence` (ptsetreg.cpp: enough for
+    one outlier-free sample at 45 % outliers; 134 for five points at 0.999)."""
+    inlier_sample = (1.0 - _OPENCV_OUTLIER_SHARE) ** model_points
+    return max(3, round(math.log(1.0 - confidence) / math.log(1.0 - inlier_sample)))
 
 
 def _usac_params(hypotheses: int, confidence: float, seed: int) -> cv2.UsacParams:
@@ -53,15 +66,17 @@ def lmeds_inliers(err: np.ndarray, model_points: int = 5) -> np.ndarray:
     return err <= np.float32(sigma * sigma)
 
 
-def find_essential_lmeds(p0: np.ndarray, p1: np.ndarray, K: np.ndarray, hypotheses: int = 300,
-                         confidence: float = 0.999, seed: int = 0
-                         ) -> tuple[np.ndarray | None, np.ndarray]:
+def find_essential_lmeds(p0: np.ndarray, p1: np.ndarray, K: np.ndarray,
+                         hypotheses: int | None = None, confidence: float = 0.999,
+                         seed: int = 0) -> tuple[np.ndarray | None, np.ndarray]:
     """(E (3, 3) or None, inlier mask (N,) bool) from pixel positions (N, 2) float64 in two
-    views of camera K, by least median of squares over `hypotheses` five-point samples drawn
-    by a generator seeded with `seed`."""
+    views of camera K, by least median of squares over `hypotheses` five-point samples (None:
+    OpenCV's LMedS count at `confidence`) drawn by a generator seeded with `seed`."""
     n = len(p0)
     if n < 5:
         return None, np.zeros(n, bool)
+    if hypotheses is None:
+        hypotheses = opencv_lmeds_samples(confidence)
     params = _usac_params(hypotheses, confidence, seed)
     E, _ = cv2.findEssentialMat(p0, p1, K, K, None, None, params)
     if E is None or E.shape[0] < 3:

@@ -70,7 +70,7 @@ def estimate_with_prior(pts0: np.ndarray, pts1: np.ndarray, K: np.ndarray, cfg: 
     p0 = np.ascontiguousarray(pts0, dtype=np.float64).reshape(-1, 2)
     p1 = np.ascontiguousarray(pts1, dtype=np.float64).reshape(-1, 2)
     p0, p1 = spread_points(p0, p1, cfg)
-    fit = translation_given_rotation(p0, p1, K, R, hypotheses=cfg.lmeds_hypotheses,
+    fit = translation_given_rotation(p0, p1, K, R,
                                      cheirality=cfg.selection == "cheirality"
                                      or cfg.allow_reverse)
     if fit is None:  # no direction for the rotation: it turned, the position holds
