@@ -251,10 +251,10 @@ class Config:
 
 PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     "paper": {},
-    # A quarter less CPU a frame (1080p: 0.49-0.54 of decoding alone, not 0.41): USAC's
-    # five-point solver and road points on two pyramid levels. Accuracy over five seeds as
-    # the default's, but a dense cluster of features on a moving object tips it further
-    # (README, "How far the figures move with the samples").
+    # A quarter less CPU a frame (x1.11-1.14 of the default's frames/s in one round):
+    # USAC's five-point solver at OpenCV's sample count and road points on two pyramid
+    # levels. Over seeds some accuracy figures better than the default's, some worse, the
+    # GoPro walk's speed r most (README, "How far the figures move with the samples").
     "fast": {"motion": {"estimator": "usac-lmeds"}, "speed": {"plane": {"lk_levels": 2}}},
 }
 
