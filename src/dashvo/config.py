@@ -80,7 +80,7 @@ class MotionConfig:
     # "lmeds" (paper): cv2.findEssentialMat's LMedS (134 samples, 0.3 ms each in its
     # five-point solver); "usac-lmeds": least median of squares over `lmeds_hypotheses`
     # samples of USAC's five-point solver (dashvo.motion.lmeds: a sixth of the time; end to
-    # end over ten seeds better in 9 of bench/accuracy.py's 16 figures, worse in 7, the GoPro
+    # end over ten seeds better in 10 of the README's 18 figures, worse in 8, the GoPro
     # walk's speed r most: README); "ransac", "magsac"
     estimator: str = "lmeds"
     # usac-lmeds's five-point samples; 0: as many as OpenCV's LMedS draws at `confidence`
