@@ -243,3 +243,17 @@ def test_a_window_the_vo_loses_turns_by_the_prior_and_stays_lost(use):
     assert not np.any(m.direction)
     without = estimate_with_prior(p0[:4], p1[:4], K, MotionConfig(), None, ImuConfig(use=use))
     assert without.status == MotionStatus.FEW and np.array_equal(without.R, np.eye(3))
+
+
+def test_the_gyros_translation_fit_keeps_its_own_samples():
+    """With the gyro's rotation the direction comes from two-point samples (300 of them,
+    dashvo.motion.known_rotation); motion.lmeds_hypotheses is the five-point fit's count and
+    does not move it."""
+    R = rotvec_to_rot(np.radians([0.3, 2.0, -0.2]))
+    c = np.array([0.05, 0.0, 1.0]) / math.hypot(0.05, 1.0)
+    p0, p1 = two_views(R, c)
+    cfg = ImuConfig(use=PriorUse.PRIOR)
+    a = estimate_with_prior(p0, p1, K, MotionConfig(), R, cfg)
+    b = estimate_with_prior(p0, p1, K, MotionConfig(lmeds_hypotheses=7), R, cfg)
+    assert a.status == "ok" and np.array_equal(a.direction, b.direction)
+    assert math.degrees(math.acos(np.clip(a.direction @ c, -1, 1))) < 2.0
