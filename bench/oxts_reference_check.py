@@ -18,13 +18,13 @@ from __future__ import annotations
 
 import argparse
 import os
-import tempfile
 from datetime import datetime
 from pathlib import Path
 
 import numpy as np
 
 import dashvo
+from dashvo.config import load_config
 from dashvo.trajectory.poses import path_length
 
 # Columns of a KITTI raw OXTS line (oxts/dataformat.txt).
@@ -67,11 +67,9 @@ def main() -> None:
     print(f"whole drive: poses {ref_pose:.2f} m, velocity {ref_vel:.2f} m "
           f"({100 * (ref_pose / ref_vel - 1):+.1f} %)")
     for seed in args.seeds:
-        with tempfile.TemporaryDirectory() as tmp:
-            cfg = Path(tmp) / "seed.toml"
-            cfg.write_text(f"[motion]\nseed = {seed}\n[speed]\nseed = {seed}\n")
-            run = dashvo.run(drive, options=dashvo.RunOptions(camera_height=1.65,
-                                                               config=str(cfg)))
+        cfg = load_config()
+        cfg.motion.seed = cfg.speed.seed = seed
+        run = dashvo.run(drive, options=dashvo.RunOptions(camera_height=1.65, config=cfg))
         est = path_length(run.poses[:n, :3, 3])
         print(f"dashvo seed {seed}: {est:.2f} m, {100 * (est / ref_pose - 1):+.1f} % against "
               f"the poses, {100 * (est / ref_vel - 1):+.1f} % against the velocity")

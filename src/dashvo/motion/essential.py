@@ -139,8 +139,8 @@ def _essential(p0: np.ndarray, p1: np.ndarray, K: np.ndarray, cfg: MotionConfig
     by the configured estimator; None when there is none."""
     try:
         if cfg.estimator == "usac-lmeds":
-            E, inl = find_essential_lmeds(p0, p1, K, cfg.lmeds_hypotheses or None,
-                                          cfg.confidence, cfg.seed)
+            E, inl = find_essential_lmeds(p0, p1, K, cfg.lmeds_hypotheses, cfg.confidence,
+                                          cfg.seed)
         else:
             # OpenCV draws its samples from a generator of its own, seeded the same every
             # call: another seed gives it the points in another order, hence other samples

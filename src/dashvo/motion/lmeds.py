@@ -66,18 +66,17 @@ def lmeds_inliers(err: np.ndarray, model_points: int = 5) -> np.ndarray:
     return err <= np.float32(sigma * sigma)
 
 
-def find_essential_lmeds(p0: np.ndarray, p1: np.ndarray, K: np.ndarray,
-                         hypotheses: int | None = None, confidence: float = 0.999,
-                         seed: int = 0) -> tuple[np.ndarray | None, np.ndarray]:
+def find_essential_lmeds(p0: np.ndarray, p1: np.ndarray, K: np.ndarray, hypotheses: int = 0,
+                         confidence: float = 0.999, seed: int = 0
+                         ) -> tuple[np.ndarray | None, np.ndarray]:
     """(E (3, 3) or None, inlier mask (N,) bool) from pixel positions (N, 2) float64 in two
-    views of camera K, by least median of squares over `hypotheses` five-point samples (None:
-    OpenCV's LMedS count at `confidence`) drawn by a generator seeded with `seed`."""
+    views of camera K, by least median of squares over `hypotheses` five-point samples (0:
+    OpenCV's LMedS count at `confidence`, as `motion.lmeds_hypotheses`) drawn by a generator
+    seeded with `seed`."""
     n = len(p0)
     if n < 5:
         return None, np.zeros(n, bool)
-    if hypotheses is None:
-        hypotheses = opencv_lmeds_samples(confidence)
-    params = _usac_params(hypotheses, confidence, seed)
+    params = _usac_params(hypotheses or opencv_lmeds_samples(confidence), confidence, seed)
     E, _ = cv2.findEssentialMat(p0, p1, K, K, None, None, params)
     if E is None or E.shape[0] < 3:
         return None, np.zeros(n, bool)
