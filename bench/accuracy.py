@@ -3,6 +3,7 @@
     DASHVO_DATA=../shared/data python bench/accuracy.py
         [--drives snippet_a seq00_200 raw_0005 gopro dashcam] [--seeds 0 1 2] [--no-peer]
         [--dashvo-arg=--config=x.toml ...] [--json FILE] [--jobs N] [--work DIR]
+        [--every K]
 
 dashvo runs through its command line (`python -m dashvo.cli.main run INPUT --out TMP --quiet
 ...`) in a subprocess, so the bench measures what a user gets whatever the pipeline's
@@ -30,6 +31,9 @@ KITTI drive and on the GoPro clip (90 deg, as dashvo's path run); it is determin
 samples of the essential matrix's robust fit) set by a temporary TOML (merged with a
 `--config` given through `--dashvo-arg`); without it the configuration's own seeds are used.
 The figures move with the seed as much as with many a change of method: compare ranges.
+`--every K` runs the KITTI drives (and the peer) on every K-th frame, with the drives' real
+times: K times the distance a frame, as a car K times faster at the same frame rate or a
+camera at a K-th of it (the shared drives move 0.4-1.2 m a frame; a highway at 10 Hz 2.5-3).
 `--dashvo-arg` values are split like a shell line and appended to every dashvo
 run (they come last, so they win). A run that fails prints one line and leaves FAIL in its
 cells; the bench goes on.
@@ -43,6 +47,7 @@ import json
 import math
 import os
 import shlex
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -328,6 +333,27 @@ def config_for_seed(seed: int | None, s: Settings, folder: Path) -> list[str]:
         text = config_to_toml(cfg)
     path.write_text(text, encoding="utf-8")
     return ["--config", str(path)]
+
+
+def subsample_kitti(src: Path, dst: Path, every: int) -> None:
+    """A KITTI-style sequence `dst` holding every `every`-th frame of `src` from frame 0:
+    image_0/ (symlinks, renumbered), poses.txt and times.txt (10 Hz when `src` has none) of
+    the same frames; calibration files and speed.csv (relative to the first image, which
+    is kept) copied as they are."""
+    files = sorted((src / "image_0").glob("*.png"))
+    keep = list(range(0, len(files), every))
+    (dst / "image_0").mkdir(parents=True)
+    for new, old in enumerate(keep):
+        (dst / "image_0" / f"{new:06d}.png").symlink_to(files[old].resolve())
+    poses = (src / "poses.txt").read_text(encoding="utf-8").splitlines()
+    times_file = src / "times.txt"
+    times = (times_file.read_text(encoding="utf-8").split() if times_file.exists()
+             else [f"{k / 10.0:.6e}" for k in range(len(files))])
+    (dst / "poses.txt").write_text("".join(poses[k] + "\n" for k in keep), encoding="utf-8")
+    (dst / "times.txt").write_text("".join(times[k] + "\n" for k in keep), encoding="utf-8")
+    for f in src.iterdir():
+        if f.is_file() and (f.name.startswith("calib") or f.name == "speed.csv"):
+            shutil.copy(f, dst / f.name)
 
 
 def _last_line(text: str) -> str:
@@ -657,6 +683,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="runs at a time (default 1; each dashvo run uses up to 2 threads)")
     ap.add_argument("--work", metavar="DIR",
                     help="keep the run folders in DIR (default: a temporary folder, deleted)")
+    ap.add_argument("--every", type=int, default=1, metavar="K",
+                    help="KITTI drives only: every K-th frame (K times the motion a frame)")
     ap.add_argument("--timeout", type=float, default=RUN_TIMEOUT_S,
                     help=f"seconds per run (default {RUN_TIMEOUT_S:g})")
     args = ap.parse_args(argv)
@@ -667,6 +695,10 @@ def main(argv: list[str] | None = None) -> int:
     data = Path(data_env).resolve()
     extra, user_config, preset = split_extra_args(args.dashvo_arg)
     drives = [d for d in DRIVES if d.name in args.drives]
+    if args.every < 1 or (args.every > 1 and any(d.kind != "kitti" for d in drives)):
+        print("--every takes a whole number >= 1 and the KITTI drives only (--drives "
+              "snippet_a seq00_200 raw_0005)", file=sys.stderr)
+        return 2
     seeds: list[int | None] = list(args.seeds) if args.seeds else [None]
     if args.seeds and user_config:  # fail now, not in every run
         from dashvo.config import load_config
@@ -676,7 +708,12 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="dashvo-accuracy-") as tmp:
         work = Path(args.work).resolve() if args.work else Path(tmp)
         work.mkdir(parents=True, exist_ok=True)
-        s = Settings(data, work, extra, user_config, preset, args.timeout)
+        run_data = data
+        if args.every > 1:
+            run_data = work / f"every{args.every}"
+            for d in drives:
+                subsample_kitti(data / d.path, run_data / d.path, args.every)
+        s = Settings(run_data, work, extra, user_config, preset, args.timeout)
         tasks = make_tasks(drives, seeds, not args.no_peer)
         with ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
             outcomes = list(pool.map(lambda t: execute(t, s), tasks))
@@ -686,7 +723,8 @@ def main(argv: list[str] | None = None) -> int:
     seed_text = ("config default (speed.seed, motion.seed as configured)" if seeds == [None]
                  else " ".join(str(x) for x in seeds))
     print(f"dashvo accuracy bench: {dashvo_revision()}")
-    print(f"data {data}; seeds: {seed_text}; extra dashvo args: "
+    every = f" (every {args.every}th frame)" if args.every > 1 else ""
+    print(f"data {data}{every}; seeds: {seed_text}; extra dashvo args: "
           f"{' '.join(args.dashvo_arg) or 'none'}; jobs {args.jobs}")
     print("peer: bench/peer.py, mono-vo's method (FAST 20 + NMS, LK 21x21 maxLevel 3, "
           "re-detect below 1000, E RANSAC 0.999/1 px + recoverPose per frame), unit steps, "
@@ -715,6 +753,7 @@ def main(argv: list[str] | None = None) -> int:
         doc = {
             "dashvo": dashvo_revision(),
             "data": str(data),
+            "every": args.every,
             "seeds": args.seeds,
             "extra_dashvo_args": args.dashvo_arg,
             "constants": {"kitti_height_m": KITTI_HEIGHT_M, "dashcam_height_m": DASHCAM_HEIGHT_M,

@@ -174,3 +174,24 @@ def test_peer_recovers_a_known_motion():
     R_est, t_est = peer.relative_motion(project(X_prev), project(X_cur), K)
     assert np.degrees(np.arccos((np.trace(R_est.T @ R) - 1) / 2)) < 0.05
     assert np.allclose(t_est, t / np.linalg.norm(t), atol=2e-3)
+
+
+def test_every_kth_frame_keeps_images_poses_and_times_together(tmp_path):
+    """`--every 3`: frames 0, 3, 6 of a 7-frame sequence, renumbered, with their own poses
+    and times (10 Hz when there is no times.txt), the calibration copied."""
+    src = tmp_path / "seq"
+    (src / "image_0").mkdir(parents=True)
+    for k in range(7):
+        (src / "image_0" / f"{k:06d}.png").write_bytes(bytes([k]))
+    (src / "poses.txt").write_text("".join(f"pose {k}\n" for k in range(7)))
+    (src / "calib.txt").write_text("P0: 1\n")
+    acc.subsample_kitti(src, tmp_path / "a", 3)
+    a = tmp_path / "a"
+    assert [p.read_bytes() for p in sorted((a / "image_0").iterdir())] == [b"\0", b"\3", b"\6"]
+    assert (a / "poses.txt").read_text().split("\n")[:3] == ["pose 0", "pose 3", "pose 6"]
+    assert [float(t) for t in (a / "times.txt").read_text().split()] == [0.0, 0.3, 0.6]
+    assert (a / "calib.txt").read_text() == "P0: 1\n"
+    (src / "times.txt").write_text("".join(f"{0.104 * k:.6e}\n" for k in range(7)))
+    acc.subsample_kitti(src, tmp_path / "b", 2)
+    assert np.allclose([float(t) for t in (tmp_path / "b" / "times.txt").read_text().split()],
+                       [0.0, 0.208, 0.416, 0.624])
