@@ -256,6 +256,20 @@ def test_no_road_in_view_warns_and_falls_back_to_unit_speed(data_dir, tmp_path, 
     assert s["path_length"] > 1.0  # unit speed over 5 s, not a silent zero path
 
 
+def test_warped_road_points_hold_the_scale_at_twice_the_motion_a_frame(data_dir, tmp_path):
+    """seq00_200 on every second frame (up to 2 m a frame: a car at 20 m/s filmed at 10 Hz)
+    with `speed.plane.lk_warp`: path and KITTI t_err within the issue's bounds (seeds 0-2:
+    -1.5 to -1.8 % and 1.80-1.88 %; the default reads -2.8 to -3.3 % and 3.0-3.4 %:
+    `bench/accuracy.py --every 2`)."""
+    seq = tmp_path / "every2"
+    load_bench("accuracy").subsample_kitti(data_dir / "kitti/seq00_200", seq, 2)
+    cfg = tmp_path / "warp.toml"
+    cfg.write_text("[speed.plane]\nlk_warp = true\n")
+    s = _run(tmp_path / "o", seq, "--camera-height", KITTI_HEIGHT, "--config", cfg)
+    assert abs(s["speed"]["vs_ground_truth"]["path_length_error"]) < 0.03
+    assert s["evaluation"]["kitti"]["t_err_pct"] < 2.0
+
+
 def test_synthetic_drive_with_pitch_bumps_keeps_its_scale(tmp_path):
     """`dashvo synth --shake 1.5`: smooth pitch bumps of up to 1.5 deg (and half in roll) on
     a 10 s drive: the path stays within 3 %."""

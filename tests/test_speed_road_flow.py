@@ -70,3 +70,32 @@ def test_texture_along_is_low_on_an_edge_that_runs_along_the_motion():
     along_edge = texture_along(S, down)
     assert along_edge[0] < 0.05 and texture_along(S, across)[0] > 0.95
     assert along_edge[2] > 0.3  # the corner can be followed either way
+
+
+def test_warping_the_frame_before_follows_road_that_grows_and_shears():
+    """Near road grows and shears from frame to frame (here a homography that stretches the
+    rows by 40 %, the columns by 20 %, and shears them): on the frame before warped by the
+    predicted motion the points are found where the homography puts them; on the frame as
+    it is half of them are lost and the rest found about a pixel off (0.45 px already at a
+    25 % stretch: Lucas-Kanade's shifted window does not model the patch's change)."""
+    base = _texture(seed=2)
+    h, w = base.shape
+    mask = np.zeros(base.shape, bool)
+    mask[60:200, 60:260] = True
+    # rows further down move further down and spread out, as road below the horizon does
+    H = np.array([[1.2, 0.2, -14.0], [0.0, 1.4, -35.0], [0.0, 0.0, 1.0]])
+    nxt = cv2.warpPerspective(base, H, (w, h), flags=cv2.INTER_LINEAR,
+                              borderMode=cv2.BORDER_REFLECT)
+    out = []
+    for warp in (False, True):
+        flow = RoadFlow(w, h, max_points=60, warp=warp)
+        flow.set_region(mask)
+        flow.set_prediction(H)
+        flow.track(base)
+        flow.track(nxt)
+        start, end, _ = flow.close_window()
+        want = cv2.perspectiveTransform(start.reshape(-1, 1, 2).astype(np.float64), H)
+        out.append((len(start), np.linalg.norm(end - want.reshape(-1, 2), axis=1)))
+    (n_plain, err_plain), (n_warp, err_warp) = out
+    assert n_warp >= 45 and np.median(err_warp) < 0.01
+    assert n_plain < 0.7 * n_warp and np.median(err_plain) > 0.3

@@ -77,6 +77,10 @@ class PlaneScaleConfig:
     lk_levels: int = 3  # 2 (preset "fast"): cheaper pyramids; figures move within their seed spread
     fb_threshold: float = 0.5  # px, forward-backward error allowed (0: no backward check)
     predict: bool = True  # look for road points where the road's last motion puts them
+    # follow them on the frame before warped by that motion: near road grows and shears from
+    # frame to frame, which Lucas-Kanade's shifted window does not model (more and better
+    # points at 2-3 m a frame; off by default: snippet_a reads longer, README)
+    lk_warp: bool = False
     # The corridor ahead in which points count as road, in camera heights (scale-free):
     # half its width, and how far it reaches.
     corridor_width: float = 1.8

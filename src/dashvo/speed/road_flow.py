@@ -6,7 +6,9 @@ its FAST corners are few. Here corners are taken with a low threshold inside the
 only (Shi-Tomasi, spread by a minimum distance) and tracked with a forward-backward check.
 A window's correspondences are the positions, at its first and last frame, of the points that
 survived the whole window; survivors carry on into the next window, which is topped up with
-new corners on its first frame.
+new corners on its first frame. With `warp` (`speed.plane.lk_warp`) a point is followed on
+the frame before warped by the road's predicted motion, so that its patch is compared with
+one shaped as it will be (near road stretches by tens of percent a frame at 10 Hz).
 """
 
 from __future__ import annotations
@@ -26,13 +28,15 @@ class RoadFlow:
 
     def __init__(self, width: int, height: int, max_points: int = 120,
                  min_distance: float = 8.0, quality: float = 0.01, window: int = 21,
-                 levels: int = 3, fb_threshold: float = 0.5, border: int = 8):
+                 levels: int = 3, fb_threshold: float = 0.5, border: int = 8,
+                 warp: bool = False):
         self.width, self.height = width, height
         self.max_points = max_points
         self.min_distance = min_distance
         self.quality = quality
         self.fb_threshold = fb_threshold
         self.border = border
+        self.warp = warp  # follow on the frame before warped by the prediction
         self._lk: dict[str, Any] = dict(winSize=(window, window), maxLevel=levels,
                                         criteria=_CRITERIA)
         self.region: np.ndarray | None = None  # (H, W) uint8, 255 = road
@@ -88,23 +92,36 @@ class RoadFlow:
         off = np.array([x0, y0], np.float32)
         prev, image = prev[y0:y1, x0:x1], image[y0:y1, x0:x1]
         p0 = (self.pts - off).reshape(-1, 1, 2)
-        if self.prediction is not None:
-            q = np.c_[self.pts, np.ones(len(self.pts))] @ self.prediction.T
-            with np.errstate(divide="ignore", invalid="ignore"):
-                g = q[:, :2] / q[:, 2:3]
-            ok = np.isfinite(g).all(axis=1) & (q[:, 2] > 0)
-            guess = np.where(ok[:, None], g, self.pts + self.vel).astype(np.float32) - off
-            guess = guess.reshape(-1, 1, 2)
+        predicted, ok = self._predicted()
+        lost = np.zeros(len(p0), bool)
+        if predicted is not None and self.warp:
+            # the frame before, moved as the road is predicted to move: each point's patch
+            # then looks as it will in `image` (nearer road grows and shears from frame to
+            # frame, which Lucas-Kanade's shifted window does not model), and only the
+            # prediction's error is left to find
+            assert self.prediction is not None
+            shift = np.array([[1, 0, x0], [0, 1, y0], [0, 0, 1]], np.float64)
+            h, w = prev.shape
+            src = cv2.warpPerspective(prev, np.linalg.inv(shift) @ self.prediction @ shift,
+                                      (w, h), flags=cv2.INTER_LINEAR,
+                                      borderMode=cv2.BORDER_REPLICATE)
+            start = np.where(ok[:, None], predicted, self.pts).astype(np.float32) - off
+            start = start.reshape(-1, 1, 2)
+            guess, lost = start, ~ok  # a point the warp cannot place is not looked for
         else:
-            guess = (self.pts + self.vel - off).reshape(-1, 1, 2)
-        p1, st1, _ = cv2.calcOpticalFlowPyrLK(prev, image, p0, guess.copy(),
+            src, start = prev, p0
+            moved = self.pts + self.vel
+            if predicted is not None:
+                moved = np.where(ok[:, None], predicted, moved)
+            guess = (moved.astype(np.float32) - off).reshape(-1, 1, 2)
+        p1, st1, _ = cv2.calcOpticalFlowPyrLK(src, image, start, guess.copy(),
                                               flags=cv2.OPTFLOW_USE_INITIAL_FLOW, **self._lk)
-        good = st1.ravel() == 1
+        good = (st1.ravel() == 1) & ~lost
         if self.fb_threshold > 0:  # 0: no backward check (half the cost)
-            back, st2, _ = cv2.calcOpticalFlowPyrLK(image, prev, p1, p0.copy(),
+            back, st2, _ = cv2.calcOpticalFlowPyrLK(image, src, p1, start.copy(),
                                                     flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
                                                     **self._lk)
-            fb = np.linalg.norm((back - p0).reshape(-1, 2), axis=1)
+            fb = np.linalg.norm((back - start).reshape(-1, 2), axis=1)
             good &= (st2.ravel() == 1) & (fb < self.fb_threshold)
         p1 = p1.reshape(-1, 2)
         h, w = prev.shape
@@ -116,6 +133,16 @@ class RoadFlow:
         self.pts = p1[good].astype(np.float32)
         self.start = self.start[good]
         self.tensor = self.tensor[good]
+
+    def _predicted(self) -> tuple[np.ndarray | None, np.ndarray]:
+        """Where the prediction puts each point in the next frame ((N, 2) px, or None without
+        a prediction), and whether it could (N,) bool: in front of the camera."""
+        if self.prediction is None:
+            return None, np.zeros(len(self.pts), bool)
+        q = np.c_[self.pts, np.ones(len(self.pts))] @ self.prediction.T
+        with np.errstate(divide="ignore", invalid="ignore"):
+            g = q[:, :2] / q[:, 2:3]
+        return g, np.isfinite(g).all(axis=1) & (q[:, 2] > 0)
 
     def _seed(self, image: np.ndarray) -> None:
         self._seed_pending = False

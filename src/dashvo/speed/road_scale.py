@@ -85,7 +85,8 @@ class RoadPlaneScale:
             self.normal = self._normal_filter(ground_normal(math.radians(camera_pitch_deg)))
         p = self.pcfg
         self.flow = RoadFlow(camera.width, camera.height, p.max_points, p.min_distance,
-                             p.quality, p.lk_window, p.lk_levels, p.fb_threshold) \
+                             p.quality, p.lk_window, p.lk_levels, p.fb_threshold,
+                             warp=p.lk_warp) \
             if p.road_flow else None
         fz = cfg.fusion
         self.speed_filter = SpeedFilter(fz.accel_noise * self.h, fz.gate, fz.reset_after,
