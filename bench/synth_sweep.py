@@ -138,8 +138,12 @@ def _print_row(setup: Setup, r: dict) -> None:
     print(f"{setup.name:9} {r['seed']:4d} {setup.fps:4.0f} {setup.width:4d}x{setup.height:<4d} "
           f"{setup.hfov:4.0f} {setup.camera_height:4.1f} {setup.pitch:5.1f} "
           f"{r['path_pct']:+6.1f} {r['speed_err_pct']:6.1f} {r['speed_r']:5.2f} "
-          f"{r['pitch_err_deg']:+6.3f} {r['roll_deg']:+6.3f} {r['elevation_err_deg']:+6.3f} "
+          f"{r['pitch_err_deg']:+6.3f} {r['roll_deg']:+6.3f} {_signed(r['elevation_err_deg'])} "
           f"{r['road_points']:4.0f} {r['warnings']:4d} {r['seconds']:4.0f}", flush=True)
+
+
+def _signed(value: float) -> str:
+    return f"{value:+6.3f}" if np.isfinite(value) else f"{'—':>6}"
 
 
 def main() -> None:
