@@ -10,10 +10,10 @@ drive per set-up (the same road, kerbs, markings, buildings and trees; exact gro
 pinhole, no distortion) and `dashvo run --camera-height H` (the rendered height) measures it;
 each row prints the metric path and speed errors against the rendered poses, the camera pitch
 and roll the run estimated against the rendered ones, and the road points it used.
-`--directions` also runs each drive's windows again (bench/motion.py's recorder) and prints
-the median error of the essential matrix's direction of travel in elevation (up positive):
-a window's road normal is set perpendicular to it, so it decides the pitch and, through it,
-the length (about 1-2 % per 0.1 deg on KITTI).
+`--directions` also runs each drive's windows again with the default configuration
+(bench/motion.py's recorder) and prints the median error of the essential matrix's direction
+of travel in elevation (up positive): a window's road normal is set perpendicular to it, so
+it decides the pitch and, through it, the length (about 1-2 % per 0.1 deg on KITTI).
 
 Synthetic images are not real footage: this shows how the method behaves across set-ups,
 it does not replace the real drives of bench/accuracy.py in a claim about accuracy.
@@ -174,9 +174,13 @@ def main() -> None:
             for seed in args.seeds:
                 seq = Path(tmp) / f"{setup.name}-{seed}"
                 t = time.perf_counter()
-                render(setup, seed, args.duration, seq)
-                s = measure(seq, setup, Path(tmp) / f"{setup.name}-{seed}.run", extra)
-                elev = direction_elevation_error(seq) if args.directions else None
+                try:
+                    render(setup, seed, args.duration, seq)
+                    s = measure(seq, setup, Path(tmp) / f"{setup.name}-{seed}.run", extra)
+                    elev = direction_elevation_error(seq) if args.directions else None
+                except Exception as exc:  # one failed drive must not end the sweep
+                    print(f"{setup.name:9} {seed:4d} FAILED: {type(exc).__name__}: {exc}")
+                    continue
                 r = _row(setup, seed, s, elev, time.perf_counter() - t)
                 _print_row(setup, r)
                 rows.append(r)
