@@ -723,7 +723,7 @@ def main(argv: list[str] | None = None) -> int:
     seed_text = ("config default (speed.seed, motion.seed as configured)" if seeds == [None]
                  else " ".join(str(x) for x in seeds))
     print(f"dashvo accuracy bench: {dashvo_revision()}")
-    every = f" (every {args.every}th frame)" if args.every > 1 else ""
+    every = f" (every {args.every}-th frame)" if args.every > 1 else ""
     print(f"data {data}{every}; seeds: {seed_text}; extra dashvo args: "
           f"{' '.join(args.dashvo_arg) or 'none'}; jobs {args.jobs}")
     print("peer: bench/peer.py, mono-vo's method (FAST 20 + NMS, LK 21x21 maxLevel 3, "

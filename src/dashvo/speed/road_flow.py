@@ -92,6 +92,7 @@ class RoadFlow:
         off = np.array([x0, y0], np.float32)
         prev, image = prev[y0:y1, x0:x1], image[y0:y1, x0:x1]
         p0 = (self.pts - off).reshape(-1, 1, 2)
+        h, w = prev.shape
         predicted, ok = self._predicted()
         lost = np.zeros(len(p0), bool)
         if predicted is not None and self.warp:
@@ -101,7 +102,6 @@ class RoadFlow:
             # prediction's error is left to find
             assert self.prediction is not None
             shift = np.array([[1, 0, x0], [0, 1, y0], [0, 0, 1]], np.float64)
-            h, w = prev.shape
             src = cv2.warpPerspective(prev, np.linalg.inv(shift) @ self.prediction @ shift,
                                       (w, h), flags=cv2.INTER_LINEAR,
                                       borderMode=cv2.BORDER_REPLICATE)
@@ -124,7 +124,6 @@ class RoadFlow:
             fb = np.linalg.norm((back - start).reshape(-1, 2), axis=1)
             good &= (st2.ravel() == 1) & (fb < self.fb_threshold)
         p1 = p1.reshape(-1, 2)
-        h, w = prev.shape
         b = self.border
         good = (good
                 & (p1[:, 0] >= b) & (p1[:, 0] < w - b) & (p1[:, 1] >= b) & (p1[:, 1] < h - b))
