@@ -2,12 +2,28 @@
 
 from __future__ import annotations
 
+import signal
 import threading
 import time
 
 import pytest
 
 from dashvo.input.prefetch import prefetch
+
+
+@pytest.fixture
+def ctrl_c_raises():
+    """SIGINT raises KeyboardInterrupt here (a test run started as a background job inherits
+    it ignored)."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
+def _ctrl_c_to_main_thread() -> None:
+    """A real SIGINT to the main thread: it interrupts a blocking wait there, as Ctrl-C does
+    (`_thread.interrupt_main` only sets a flag that a blocked lock never looks at)."""
+    signal.pthread_kill(threading.main_thread().ident, signal.SIGINT)
 
 
 def _threads() -> int:
@@ -70,3 +86,23 @@ def test_early_stop_closes_the_producer_on_its_thread():
 def test_depth_must_be_positive():
     with pytest.raises(ValueError):
         list(prefetch(lambda: iter([1]), depth=0))
+
+
+def test_ctrl_c_while_the_producer_stops_is_raised_after_it_has_ended(ctrl_c_raises):
+    """A Ctrl-C during the wait for the producer must not leave it running: a daemon thread
+    inside OpenCV or PyAV when the interpreter exits aborts the process."""
+    stopping = threading.Event()
+
+    def gen():
+        yield 0
+        stopping.wait(5.0)  # the consumer has stopped: it now waits for this item to end
+        _ctrl_c_to_main_thread()  # Ctrl-C lands in that wait
+        time.sleep(0.5)
+        yield 1
+
+    it = prefetch(gen, depth=1)
+    assert next(it) == 0
+    with pytest.raises(KeyboardInterrupt):
+        threading.Timer(0.2, stopping.set).start()
+        it.close()
+    assert _threads() == 0

@@ -110,6 +110,28 @@ class StageTimes:
     frames: int = 0
 
 
+def _stop_worker(executor: ThreadPoolExecutor) -> None:
+    """Shut a one-thread executor down once its work has ended, whatever interrupts the wait.
+
+    A Ctrl-C that lands here is raised after that: a thread still inside OpenCV when the
+    interpreter exits aborts the process ("terminate called without an active exception"),
+    and the wait is on a last no-op job, not on the thread (a Thread.join that a
+    KeyboardInterrupt interrupts marks the thread as ended while it still runs: CPython 3.11,
+    bpo-45274).
+    """
+    interrupted: BaseException | None = None
+    last = executor.submit(lambda: None)  # one thread: it runs after every earlier job
+    while True:
+        try:
+            last.result()
+            break
+        except KeyboardInterrupt as exc:
+            interrupted = exc
+    executor.shutdown()
+    if interrupted is not None:
+        raise interrupted
+
+
 class VisualOdometry:
     """Monocular VO: tracker per feature, essential matrix every n frames, pose chaining."""
 
@@ -310,7 +332,7 @@ class VisualOdometry:
         """Stop the worker threads (done by `finish`; call it after an error)."""
         for ex in (self._executor, self._speed_executor):
             if ex is not None:
-                ex.shutdown()
+                _stop_worker(ex)
         self._executor = self._speed_executor = None
 
     def finish(self) -> list[PoseRecord]:

@@ -82,6 +82,33 @@ def resolve_camera(source: FrameSource, camera_file: str | os.PathLike | None,
     return CameraModel.from_fov(source.width, source.height, fov_deg or DEFAULT_HFOV_DEG)
 
 
+def _process_frames(source: FrameSource, vo: VisualOdometry,
+                    observers: Sequence[FrameObserver], limit: int | None,
+                    progress: Callable[[int, int | None], None] | None,
+                    total: int | None) -> int:
+    """Feed the source's frames (at most `limit`) to `vo`; returns how many it processed."""
+    n = 0
+    frames = iter(source)
+    try:
+        for frame in frames:
+            if limit and n >= limit:
+                break
+            fr = vo.process(frame)
+            for o in observers:
+                o.on_frame(frame, fr, vo)
+            n += 1
+            if progress:
+                progress(n, total)
+    finally:
+        # the reading thread is joined here, not whenever the generator is collected: a
+        # thread still inside OpenCV or PyAV when the interpreter exits aborts the process
+        # ("terminate called without an active exception")
+        close = getattr(frames, "close", None)
+        if close is not None:
+            close()
+    return n
+
+
 def run_pipeline(input_path: str | os.PathLike, config: Config,
                  camera_file: str | os.PathLike | None = None,
                  fov_deg: float | None = None, fps: float | None = None,
@@ -112,17 +139,8 @@ def run_pipeline(input_path: str | os.PathLike, config: Config,
     if limit and total:
         total = min(total, limit)
     start = time.perf_counter()
-    n = 0
     try:
-        for frame in source:
-            if limit and n >= limit:
-                break
-            fr = vo.process(frame)
-            for o in observers:
-                o.on_frame(frame, fr, vo)
-            n += 1
-            if progress:
-                progress(n, total)
+        n = _process_frames(source, vo, observers, limit, progress, total)
     except BaseException:
         vo.close()  # the worker threads end with the run, whatever ended it
         raise

@@ -40,6 +40,7 @@ def prefetch(  # noqa: C901
         raise ValueError("prefetch depth must be at least 1")
     items: queue.Queue = queue.Queue(maxsize=depth)
     stop = threading.Event()
+    ended = threading.Event()  # the producer has closed its generator: it runs no more C code
 
     def put(item: object) -> bool:
         while not stop.is_set():
@@ -51,22 +52,25 @@ def prefetch(  # noqa: C901
         return False
 
     def produce() -> None:
-        gen = make()
         try:
-            for item in gen:
-                if not put(item):
-                    return
-            put(_DONE)
-        except BaseException as exc:  # noqa: BLE001 - handed to the consumer
-            put(_Raised(exc))
+            gen = make()
+            try:
+                for item in gen:
+                    if not put(item):
+                        return
+                put(_DONE)
+            except BaseException as exc:  # noqa: BLE001 - handed to the consumer
+                put(_Raised(exc))
+            finally:
+                close = getattr(gen, "close", None)
+                if close is not None:
+                    close()
         finally:
-            close = getattr(gen, "close", None)
-            if close is not None:
-                close()
+            ended.set()
 
     thread = threading.Thread(target=produce, name=name, daemon=True)
-    thread.start()
     try:
+        thread.start()
         while True:
             item = items.get()
             if item is _DONE:
@@ -76,8 +80,32 @@ def prefetch(  # noqa: C901
             yield item
     finally:
         stop.set()
-        while thread.is_alive():  # unblock a producer waiting on a full queue
-            try:
+        _wait_for(thread, ended, items)
+
+
+def _wait_for(thread: threading.Thread, ended: threading.Event, items: queue.Queue) -> None:
+    """Wait for a told-to-stop producer to end, whatever interrupts the wait.
+
+    A Ctrl-C that lands here is raised once the thread has ended (it ends within an item and
+    a poll): a daemon thread still inside OpenCV or PyAV when the interpreter exits aborts the
+    process ("terminate called without an active exception").
+    """
+    if thread.ident is None:  # it never started
+        return
+    # The wait is on an Event, not on the thread: a Thread.join or is_alive that a
+    # KeyboardInterrupt interrupts marks the thread as ended while it still runs (CPython 3.11,
+    # threading.py, bpo-45274).
+    interrupted: BaseException | None = None
+    while True:
+        try:
+            if ended.is_set():
+                break
+            try:  # unblock a producer waiting on a full queue
                 items.get_nowait()
             except queue.Empty:
-                thread.join(_POLL_S)
+                ended.wait(_POLL_S)
+        except KeyboardInterrupt as exc:
+            interrupted = exc
+    if interrupted is not None:
+        raise interrupted
+    thread.join()

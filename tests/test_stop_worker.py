@@ -1,0 +1,56 @@
+"""The pipeline's worker threads are stopped only once their work has ended, even when a
+Ctrl-C lands during the wait (a thread inside OpenCV at interpreter exit aborts the process)."""
+
+from __future__ import annotations
+
+import signal
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import pytest
+
+from dashvo.pipeline import _stop_worker
+
+
+@pytest.fixture
+def ctrl_c_raises():
+    """SIGINT raises KeyboardInterrupt here (a test run started as a background job inherits
+    it ignored)."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
+def _ctrl_c_to_main_thread() -> None:
+    """A real SIGINT to the main thread: it interrupts a blocking wait there, as Ctrl-C does
+    (`_thread.interrupt_main` only sets a flag that a blocked lock never looks at)."""
+    signal.pthread_kill(threading.main_thread().ident, signal.SIGINT)
+
+
+def test_ctrl_c_during_the_wait_is_raised_after_the_running_job_has_ended(ctrl_c_raises):
+    ex = ThreadPoolExecutor(1, thread_name_prefix="dashvo-test-worker")
+    ended = threading.Event()
+
+    def job() -> None:
+        time.sleep(0.2)
+        _ctrl_c_to_main_thread()  # Ctrl-C while the main thread waits for this job
+        time.sleep(0.5)
+        ended.set()
+
+    ex.submit(job)
+    with pytest.raises(KeyboardInterrupt):
+        _stop_worker(ex)
+    assert ended.is_set()
+    assert not any(t.name.startswith("dashvo-test-worker") for t in threading.enumerate())
+
+
+def test_stopped_without_interrupt_after_its_jobs():
+    ex = ThreadPoolExecutor(1)
+    done: list[int] = []
+    for i in range(3):
+        ex.submit(lambda i=i: (time.sleep(0.05), done.append(i)))
+    _stop_worker(ex)
+    assert done == [0, 1, 2]
+    with pytest.raises(RuntimeError):
+        ex.submit(lambda: None)  # shut down
