@@ -4,8 +4,9 @@
     python bench/clips.py [--source gopro/max-heromode.mp4] [--cache ~/.cache/dashvo-bench]
 
 prints the cached clips (making those that are missing). The upscaled clips carry the source's
-timestamps and frame rate; the cache key holds the source's name, size and modification time
-and the encoder settings, so a changed source or recipe makes a new clip.
+timestamps and frame rate; the cache key holds the source's name and a hash of its bytes and
+the encoder settings, so a changed source or recipe makes a new clip (not a copied one: the
+shared data's files get new modification times when the folder is set up again).
 """
 
 from __future__ import annotations
@@ -31,8 +32,8 @@ class ClipRecipe:
     options: tuple[tuple[str, str], ...]
 
     def key(self, source: Path) -> str:
-        st = source.stat()
-        text = f"{source.name}:{st.st_size}:{int(st.st_mtime)}:{self}"
+        content = hashlib.sha1(source.read_bytes()).hexdigest()  # a few MB
+        text = f"{source.name}:{content}:{self}"
         return hashlib.sha1(text.encode()).hexdigest()[:10]
 
 
@@ -81,13 +82,20 @@ def make_clip(source: Path, recipe: ClipRecipe, cache: Path) -> Path:
     return out
 
 
-def bench_clips(source: str | Path = DEFAULT_SOURCE, cache: Path = DEFAULT_CACHE
-                ) -> dict[str, Path]:
-    """Name -> path of every clip the bench runs on: the source, then the upscaled ones."""
+CLIP_KEYS = ("480p", "1080p", "4k")  # the source as recorded, then RECIPES in order
+
+
+def bench_clips(source: str | Path = DEFAULT_SOURCE, cache: Path = DEFAULT_CACHE,
+                only: tuple[str, ...] = CLIP_KEYS) -> dict[str, tuple[str, Path]]:
+    """Key (one of CLIP_KEYS) -> (name, path) of the clips the bench runs on, for the keys in
+    `only`: the source, then the upscaled ones (made only when asked for)."""
     src = resolve_source(source)
-    clips = {f"{src.stem} (as recorded)": src}
-    for recipe in RECIPES:
-        clips[recipe.name] = make_clip(src, recipe, cache)
+    clips: dict[str, tuple[str, Path]] = {}
+    if CLIP_KEYS[0] in only:
+        clips[CLIP_KEYS[0]] = (f"{src.stem} (as recorded)", src)
+    for key, recipe in zip(CLIP_KEYS[1:], RECIPES, strict=True):
+        if key in only:
+            clips[key] = (recipe.name, make_clip(src, recipe, cache))
     return clips
 
 
@@ -96,7 +104,7 @@ def main() -> None:
     ap.add_argument("--source", default=DEFAULT_SOURCE)
     ap.add_argument("--cache", type=Path, default=DEFAULT_CACHE)
     args = ap.parse_args()
-    for name, path in bench_clips(args.source, args.cache).items():
+    for name, path in bench_clips(args.source, args.cache).values():
         print(f"{name:28s} {path} ({path.stat().st_size / 1e6:.1f} MB)")
 
 

@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from clips import DEFAULT_CACHE, DEFAULT_SOURCE, bench_clips  # noqa: E402
+from clips import CLIP_KEYS, DEFAULT_CACHE, DEFAULT_SOURCE, bench_clips  # noqa: E402
 from memory import peak_rss_mb  # noqa: E402
 
 THREADING = (("AUTO", 0), ("AUTO", 2), ("FRAME", 2), ("SLICE", 2), ("NONE", 1))
@@ -112,7 +112,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--source", default=DEFAULT_SOURCE)
     ap.add_argument("--cache", type=Path, default=DEFAULT_CACHE)
-    ap.add_argument("--clips", nargs="+", choices=("480p", "1080p", "4k"),
+    ap.add_argument("--clips", nargs="+", choices=CLIP_KEYS,
                     default=["480p", "1080p", "4k"])
     ap.add_argument("--frames", type=int, default=30, help="frames for the conversions")
     ap.add_argument("--rounds", type=int, default=2, help="rounds of the threading table")
@@ -121,8 +121,7 @@ def main() -> None:
     if args.child:
         child(Path(args.child[0]), args.child[1], int(args.child[2]))
         return
-    every = dict(zip(("480p", "1080p", "4k"), bench_clips(args.source, args.cache).items(),
-                     strict=True))
+    every = bench_clips(args.source, args.cache, tuple(args.clips))
     for key in args.clips:
         name, path = every[key]
         print(f"== {name}: {path.name}")

@@ -35,7 +35,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from clips import DEFAULT_CACHE, DEFAULT_SOURCE, bench_clips  # noqa: E402
+from clips import CLIP_KEYS, DEFAULT_CACHE, DEFAULT_SOURCE, bench_clips  # noqa: E402
 from memory import peak_rss_mb  # noqa: E402
 
 VARIANTS = ("none", "plane", "plane-serial")
@@ -209,7 +209,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--source", default=DEFAULT_SOURCE,
                     help="the shared clip the others are made from (path, or under DASHVO_DATA)")
-    ap.add_argument("--clips", nargs="+", choices=("480p", "1080p", "4k"),
+    ap.add_argument("--clips", nargs="+", choices=CLIP_KEYS,
                     default=["480p", "1080p", "4k"])
     ap.add_argument("--cache", type=Path, default=DEFAULT_CACHE,
                     help="where the upscaled clips are kept")
@@ -232,8 +232,7 @@ def main() -> None:
 
     from dashvo.config import load_config
 
-    every = list(bench_clips(args.source, args.cache).items())
-    chosen = dict(zip(("480p", "1080p", "4k"), every, strict=True))
+    chosen = bench_clips(args.source, args.cache, tuple(args.clips))
     clips = [chosen[c] for c in args.clips]
     width = load_config().input.process_width
     decode: dict[str, list[dict]] = {name: [] for name, _ in clips}
