@@ -4,6 +4,8 @@ Ctrl-C lands during the wait (a thread inside OpenCV at interpreter exit aborts 
 from __future__ import annotations
 
 import signal
+import subprocess
+import sys
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -54,3 +56,34 @@ def test_stopped_without_interrupt_after_its_jobs():
     assert done == [0, 1, 2]
     with pytest.raises(RuntimeError):
         ex.submit(lambda: None)  # shut down
+
+
+_CHILD = """
+import signal, sys, threading, time
+from concurrent.futures import ThreadPoolExecutor
+import cv2, numpy as np
+from dashvo.pipeline import _stop_worker
+signal.signal(signal.SIGINT, signal.default_int_handler)
+img = np.zeros((2000, 2000), np.uint8)
+def job():
+    for _ in range(150):  # short OpenCV calls, each releasing and taking back the GIL
+        cv2.blur(img, (151, 151))
+ex = ThreadPoolExecutor(1)
+ex.submit(job)
+threading.Timer(0.2, signal.pthread_kill,
+                (threading.main_thread().ident, signal.SIGINT)).start()
+try:
+    _stop_worker(ex)
+except KeyboardInterrupt:
+    print("interrupted", file=sys.stderr)
+"""
+
+
+def test_the_interpreter_exits_cleanly_after_a_ctrl_c_during_the_stop():
+    """What CI saw from a batch worker: with ThreadPoolExecutor.shutdown in place of
+    `_stop_worker`, this child aborts ("terminate called without an active exception", exit
+    134): its job's thread takes the GIL back inside OpenCV while the interpreter finalizes."""
+    proc = subprocess.run([sys.executable, "-c", _CHILD], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr.strip() == "interrupted", proc.stderr
