@@ -23,6 +23,7 @@ import math
 import os
 import signal
 import sys
+import threading
 from pathlib import Path
 
 import cv2
@@ -248,3 +249,18 @@ def sigint_as_in_a_terminal() -> None:
     terminal's foreground process has it (a shell's background job, and so a test run started
     as one, inherits SIGINT ignored, and Python then installs no KeyboardInterrupt)."""
     signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+@pytest.fixture
+def ctrl_c_raises():
+    """SIGINT raises KeyboardInterrupt in this test (a test run started as a shell's
+    background job inherits it ignored)."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
+def ctrl_c_to_main_thread() -> None:
+    """A real SIGINT to the main thread: it interrupts a blocking wait there, as Ctrl-C does
+    (`_thread.interrupt_main` only sets a flag that a blocked lock never looks at)."""
+    signal.pthread_kill(threading.main_thread().ident, signal.SIGINT)

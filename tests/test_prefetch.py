@@ -2,28 +2,13 @@
 
 from __future__ import annotations
 
-import signal
 import threading
 import time
 
 import pytest
+from conftest import ctrl_c_to_main_thread
 
 from dashvo.input.prefetch import prefetch
-
-
-@pytest.fixture
-def ctrl_c_raises():
-    """SIGINT raises KeyboardInterrupt here (a test run started as a background job inherits
-    it ignored)."""
-    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
-    yield
-    signal.signal(signal.SIGINT, previous)
-
-
-def _ctrl_c_to_main_thread() -> None:
-    """A real SIGINT to the main thread: it interrupts a blocking wait there, as Ctrl-C does
-    (`_thread.interrupt_main` only sets a flag that a blocked lock never looks at)."""
-    signal.pthread_kill(threading.main_thread().ident, signal.SIGINT)
 
 
 def _threads() -> int:
@@ -96,7 +81,7 @@ def test_ctrl_c_while_the_producer_stops_is_raised_after_it_has_ended(ctrl_c_rai
     def gen():
         yield 0
         stopping.wait(5.0)  # the consumer has stopped: it now waits for this item to end
-        _ctrl_c_to_main_thread()  # Ctrl-C lands in that wait
+        ctrl_c_to_main_thread()  # Ctrl-C lands in that wait
         time.sleep(0.5)
         yield 1
 

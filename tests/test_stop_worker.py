@@ -3,7 +3,6 @@ Ctrl-C lands during the wait (a thread inside OpenCV at interpreter exit aborts 
 
 from __future__ import annotations
 
-import signal
 import subprocess
 import sys
 import threading
@@ -11,23 +10,9 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 
 import pytest
+from conftest import ctrl_c_to_main_thread
 
 from dashvo.pipeline import _stop_worker
-
-
-@pytest.fixture
-def ctrl_c_raises():
-    """SIGINT raises KeyboardInterrupt here (a test run started as a background job inherits
-    it ignored)."""
-    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
-    yield
-    signal.signal(signal.SIGINT, previous)
-
-
-def _ctrl_c_to_main_thread() -> None:
-    """A real SIGINT to the main thread: it interrupts a blocking wait there, as Ctrl-C does
-    (`_thread.interrupt_main` only sets a flag that a blocked lock never looks at)."""
-    signal.pthread_kill(threading.main_thread().ident, signal.SIGINT)
 
 
 def test_ctrl_c_during_the_wait_is_raised_after_the_running_job_has_ended(ctrl_c_raises):
@@ -36,7 +21,7 @@ def test_ctrl_c_during_the_wait_is_raised_after_the_running_job_has_ended(ctrl_c
 
     def job() -> None:
         time.sleep(0.2)
-        _ctrl_c_to_main_thread()  # Ctrl-C while the main thread waits for this job
+        ctrl_c_to_main_thread()  # Ctrl-C while the main thread waits for this job
         time.sleep(0.5)
         ended.set()
 
@@ -59,19 +44,19 @@ def test_stopped_without_interrupt_after_its_jobs():
 
 
 _CHILD = """
-import signal, sys, threading, time
+import signal, sys, threading
 from concurrent.futures import ThreadPoolExecutor
 import cv2, numpy as np
 from dashvo.pipeline import _stop_worker
 signal.signal(signal.SIGINT, signal.default_int_handler)
 img = np.zeros((2000, 2000), np.uint8)
 def job():
-    for _ in range(150):  # short OpenCV calls, each releasing and taking back the GIL
+    for i in range(150):  # short OpenCV calls, each releasing and taking back the GIL
         cv2.blur(img, (151, 151))
+        if i == 10:  # Ctrl-C while the main thread waits for this job
+            signal.pthread_kill(threading.main_thread().ident, signal.SIGINT)
 ex = ThreadPoolExecutor(1)
 ex.submit(job)
-threading.Timer(0.2, signal.pthread_kill,
-                (threading.main_thread().ident, signal.SIGINT)).start()
 try:
     _stop_worker(ex)
 except KeyboardInterrupt:
@@ -81,8 +66,9 @@ except KeyboardInterrupt:
 
 def test_the_interpreter_exits_cleanly_after_a_ctrl_c_during_the_stop():
     """What CI saw from a batch worker: with ThreadPoolExecutor.shutdown in place of
-    `_stop_worker`, this child aborts ("terminate called without an active exception", exit
-    134): its job's thread takes the GIL back inside OpenCV while the interpreter finalizes."""
+    `_stop_worker`, this child aborts ("terminate called without an active exception",
+    SIGABRT): its job's thread takes the GIL back inside OpenCV while the interpreter
+    finalizes."""
     proc = subprocess.run([sys.executable, "-c", _CHILD], capture_output=True, text=True,
                           timeout=120)
     assert proc.returncode == 0, proc.stderr

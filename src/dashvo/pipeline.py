@@ -113,11 +113,11 @@ class StageTimes:
 def _stop_worker(executor: ThreadPoolExecutor) -> None:
     """Shut a one-thread executor down once its work has ended, whatever interrupts the wait.
 
-    A Ctrl-C that lands here is raised after that: a thread still inside OpenCV when the
-    interpreter exits aborts the process ("terminate called without an active exception"),
-    and the wait is on a last no-op job, not on the thread (a Thread.join that a
-    KeyboardInterrupt interrupts marks the thread as ended while it still runs: CPython 3.11,
-    bpo-45274).
+    A Ctrl-C that lands here is raised after that: a thread that takes the GIL back inside
+    OpenCV while the interpreter exits aborts the process ("terminate called without an
+    active exception"). The wait is on a last no-op job, not on the thread: a Thread.join
+    that a KeyboardInterrupt interrupts marks the thread as ended while it still runs
+    (CPython 3.11, threading.py, bpo-45274), and ThreadPoolExecutor.shutdown is such a join.
     """
     interrupted: BaseException | None = None
     last = executor.submit(lambda: None)  # one thread: it runs after every earlier job

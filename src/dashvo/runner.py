@@ -100,9 +100,9 @@ def _process_frames(source: FrameSource, vo: VisualOdometry,
             if progress:
                 progress(n, total)
     finally:
-        # the reading thread is joined here, not whenever the generator is collected: a
-        # thread still inside OpenCV or PyAV when the interpreter exits aborts the process
-        # ("terminate called without an active exception")
+        # the reading thread is joined here, not whenever the generator is collected: one
+        # that takes the GIL back inside OpenCV while the interpreter exits aborts the
+        # process ("terminate called without an active exception")
         close = getattr(frames, "close", None)
         if close is not None:
             close()

@@ -40,7 +40,7 @@ def prefetch(  # noqa: C901
         raise ValueError("prefetch depth must be at least 1")
     items: queue.Queue = queue.Queue(maxsize=depth)
     stop = threading.Event()
-    ended = threading.Event()  # the producer has closed its generator: it runs no more C code
+    ended = threading.Event()  # the producer has closed its generator
 
     def put(item: object) -> bool:
         while not stop.is_set():
@@ -87,8 +87,9 @@ def _wait_for(thread: threading.Thread, ended: threading.Event, items: queue.Que
     """Wait for a told-to-stop producer to end, whatever interrupts the wait.
 
     A Ctrl-C that lands here is raised once the thread has ended (it ends within an item and
-    a poll): a daemon thread still inside OpenCV or PyAV when the interpreter exits aborts the
-    process ("terminate called without an active exception").
+    a poll), so that the caller never goes on with it still running: a thread that takes the
+    GIL back inside OpenCV while the interpreter exits aborts the process ("terminate called
+    without an active exception").
     """
     if thread.ident is None:  # it never started
         return
