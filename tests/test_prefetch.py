@@ -91,3 +91,30 @@ def test_ctrl_c_while_the_producer_stops_is_raised_after_it_has_ended(ctrl_c_rai
         threading.Timer(0.2, stopping.set).start()
         it.close()
     assert _threads() == 0
+
+
+def test_a_second_ctrl_c_stops_the_wait_for_the_producer_at_once(ctrl_c_raises):
+    stopping = threading.Event()
+    ended = threading.Event()
+
+    def gen():
+        yield 0
+        stopping.wait(5.0)
+        for _ in range(2):
+            ctrl_c_to_main_thread()
+            time.sleep(0.2)
+        time.sleep(1.0)
+        ended.set()
+        yield 1
+
+    it = prefetch(gen, depth=1)
+    assert next(it) == 0
+    threading.Timer(0.2, stopping.set).start()
+    with pytest.raises(KeyboardInterrupt):
+        it.close()
+    assert not ended.is_set()  # the wait ended before the producer
+    assert ended.wait(5.0)
+    end = time.monotonic() + 5.0
+    while _threads() and time.monotonic() < end:  # it then stops on its own
+        time.sleep(0.05)
+    assert _threads() == 0

@@ -32,6 +32,25 @@ def test_ctrl_c_during_the_wait_is_raised_after_the_running_job_has_ended(ctrl_c
     assert not any(t.name.startswith("dashvo-test-worker") for t in threading.enumerate())
 
 
+def test_a_second_ctrl_c_stops_the_wait_at_once(ctrl_c_raises):
+    ex = ThreadPoolExecutor(1)
+    ended = threading.Event()
+
+    def job() -> None:
+        for _ in range(2):
+            time.sleep(0.2)
+            ctrl_c_to_main_thread()
+        time.sleep(1.0)
+        ended.set()
+
+    ex.submit(job)
+    with pytest.raises(KeyboardInterrupt):
+        _stop_worker(ex)
+    assert not ended.is_set()  # the wait ended before the job
+    ex.shutdown()
+    assert ended.is_set()
+
+
 def test_stopped_without_interrupt_after_its_jobs():
     ex = ThreadPoolExecutor(1)
     done: list[int] = []

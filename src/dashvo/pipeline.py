@@ -118,6 +118,7 @@ def _stop_worker(executor: ThreadPoolExecutor) -> None:
     active exception"). The wait is on a last no-op job, not on the thread: a Thread.join
     that a KeyboardInterrupt interrupts marks the thread as ended while it still runs
     (CPython 3.11, threading.py, bpo-45274), and ThreadPoolExecutor.shutdown is such a join.
+    A second Ctrl-C stops the wait at once.
     """
     interrupted: BaseException | None = None
     last = executor.submit(lambda: None)  # one thread: it runs after every earlier job
@@ -126,6 +127,9 @@ def _stop_worker(executor: ThreadPoolExecutor) -> None:
             last.result()
             break
         except KeyboardInterrupt as exc:
+            if interrupted is not None:
+                executor.shutdown(wait=False)
+                raise
             interrupted = exc
     executor.shutdown()
     if interrupted is not None:

@@ -89,7 +89,8 @@ def _wait_for(thread: threading.Thread, ended: threading.Event, items: queue.Que
     A Ctrl-C that lands here is raised once the thread has ended (it ends within an item and
     a poll), so that the caller never goes on with it still running: a thread that takes the
     GIL back inside OpenCV while the interpreter exits aborts the process ("terminate called
-    without an active exception").
+    without an active exception"). A second Ctrl-C stops the wait at once (a network read
+    may block for its timeout).
     """
     if thread.ident is None:  # it never started
         return
@@ -106,6 +107,8 @@ def _wait_for(thread: threading.Thread, ended: threading.Event, items: queue.Que
             except queue.Empty:
                 ended.wait(_POLL_S)
         except KeyboardInterrupt as exc:
+            if interrupted is not None:
+                raise
             interrupted = exc
     if interrupted is not None:
         raise interrupted
