@@ -74,8 +74,8 @@ def test_depth_must_be_positive():
 
 
 def test_ctrl_c_while_the_producer_stops_is_raised_after_it_has_ended(ctrl_c_raises):
-    """A Ctrl-C during the wait for the producer must not leave it running: a daemon thread
-    inside OpenCV or PyAV when the interpreter exits aborts the process."""
+    """A Ctrl-C during the wait for the producer is raised only once it has ended: the caller
+    never goes on with it still running (dashvo.interrupts)."""
     stopping = threading.Event()
 
     def gen():

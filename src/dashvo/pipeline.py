@@ -24,6 +24,7 @@ from dashvo.camera.model import CameraModel
 from dashvo.config import Config
 from dashvo.features.track import FeatureTracker, TrackStats
 from dashvo.input.frames import Frame
+from dashvo.interrupts import wait_holding_ctrl_c
 from dashvo.motion.essential import MotionEstimate, MotionStatus
 from dashvo.motion.prior_motion import GyroPriorSession, estimate_with_prior, turned_while_lost
 from dashvo.trajectory.integrate import FrameState, PoseIntegrator, PoseRecord
@@ -111,29 +112,13 @@ class StageTimes:
 
 
 def _stop_worker(executor: ThreadPoolExecutor) -> None:
-    """Shut a one-thread executor down once its work has ended, whatever interrupts the wait.
-
-    A Ctrl-C that lands here is raised after that: a thread that takes the GIL back inside
-    OpenCV while the interpreter exits aborts the process ("terminate called without an
-    active exception"). The wait is on a last no-op job, not on the thread: a Thread.join
-    that a KeyboardInterrupt interrupts marks the thread as ended while it still runs
-    (CPython 3.11, threading.py, bpo-45274), and ThreadPoolExecutor.shutdown is such a join.
-    A second Ctrl-C stops the wait at once.
-    """
-    interrupted: BaseException | None = None
+    """Shut a one-thread executor down once its work has ended, a first Ctrl-C held until it
+    has (dashvo.interrupts); it is waited for on a last no-op job, not on the thread."""
     last = executor.submit(lambda: None)  # one thread: it runs after every earlier job
-    while True:
-        try:
-            last.result()
-            break
-        except KeyboardInterrupt as exc:
-            if interrupted is not None:
-                executor.shutdown(wait=False)
-                raise
-            interrupted = exc
-    executor.shutdown()
-    if interrupted is not None:
-        raise interrupted
+    try:
+        wait_holding_ctrl_c(lambda: last.result() is None)
+    finally:
+        executor.shutdown(wait=last.done())  # not done: a second Ctrl-C, go on at once
 
 
 class VisualOdometry:

@@ -12,6 +12,8 @@ import threading
 from collections.abc import Callable, Iterator
 from typing import TypeVar
 
+from dashvo.interrupts import wait_holding_ctrl_c
+
 T = TypeVar("T")
 
 _DONE = object()  # the producer's last item: the generator ended
@@ -84,32 +86,19 @@ def prefetch(  # noqa: C901
 
 
 def _wait_for(thread: threading.Thread, ended: threading.Event, items: queue.Queue) -> None:
-    """Wait for a told-to-stop producer to end, whatever interrupts the wait.
-
-    A Ctrl-C that lands here is raised once the thread has ended (it ends within an item and
-    a poll), so that the caller never goes on with it still running: a thread that takes the
-    GIL back inside OpenCV while the interpreter exits aborts the process ("terminate called
-    without an active exception"). A second Ctrl-C stops the wait at once (a network read
-    may block for its timeout).
-    """
+    """Wait for a told-to-stop producer to end (within an item and a poll), a first Ctrl-C
+    held until it has (dashvo.interrupts); it is waited for on `ended`, not on the thread."""
     if thread.ident is None:  # it never started
         return
-    # The wait is on an Event, not on the thread: a Thread.join or is_alive that a
-    # KeyboardInterrupt interrupts marks the thread as ended while it still runs (CPython 3.11,
-    # threading.py, bpo-45274).
-    interrupted: BaseException | None = None
-    while True:
-        try:
-            if ended.is_set():
-                break
-            try:  # unblock a producer waiting on a full queue
-                items.get_nowait()
-            except queue.Empty:
-                ended.wait(_POLL_S)
-        except KeyboardInterrupt as exc:
-            if interrupted is not None:
-                raise
-            interrupted = exc
-    if interrupted is not None:
-        raise interrupted
+
+    def step() -> bool:
+        if ended.is_set():
+            return True
+        try:  # unblock a producer waiting on a full queue
+            items.get_nowait()
+        except queue.Empty:
+            ended.wait(_POLL_S)
+        return False
+
+    wait_holding_ctrl_c(step)
     thread.join()
