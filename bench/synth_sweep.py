@@ -48,6 +48,7 @@ class Setup:
     camera_height: float = 1.5
     pitch: float = 0.0
     shake: float = 0.0
+    speed_scale: float = 1.0  # the drive's speeds (6-13 m/s) and road radii times this
 
 
 SETUPS = (
@@ -64,6 +65,9 @@ SETUPS = (
     Setup("pitch-3", pitch=-3.0),
     Setup("pitch15", pitch=15.0),
     Setup("shake2", pitch=3.0, shake=2.0),
+    # highway speeds (15-33 m/s): the road moves 2.5 times as far between frames
+    Setup("highway20", fps=20.0, speed_scale=2.5),
+    Setup("highway30", fps=30.0, speed_scale=2.5),
 )
 
 
@@ -72,7 +76,8 @@ def render(setup: Setup, seed: int, duration: float, out: Path) -> None:
 
     synthesize(out, seed=seed, duration=duration, fps=setup.fps, width=setup.width,
                height=setup.height, hfov_deg=setup.hfov, cam_height=setup.camera_height,
-               pitch_deg=setup.pitch, shake_deg=setup.shake, workers=1)
+               pitch_deg=setup.pitch, shake_deg=setup.shake, speed_scale=setup.speed_scale,
+               workers=1)
 
 
 def measure(seq: Path, setup: Setup, out: Path, extra: list[str]) -> dict:
@@ -114,11 +119,12 @@ def _elevation(d: np.ndarray) -> float:
     return float(np.degrees(-np.arcsin(d[1] / np.linalg.norm(d))))
 
 
-def _row(setup: Setup, seed: int, s: dict, elevation: float | None, seconds: float) -> dict:
+def _row(setup: Setup, seed: int, s: dict, elevation: float | None, seconds: float,
+         mean_speed: float) -> dict:
     sp = s["speed"]
     v = sp.get("vs_ground_truth") or {}
     sm = v.get("smoothed") or {}
-    return {"setup": setup.name, "seed": seed,
+    return {"setup": setup.name, "seed": seed, "mean_speed": mean_speed,
             "path_pct": 100 * v.get("path_length_error", float("nan")),
             "speed_err_pct": 100 * sm.get("median_relative_error", float("nan")),
             "speed_r": sm.get("correlation", float("nan")),
@@ -130,6 +136,7 @@ def _row(setup: Setup, seed: int, s: dict, elevation: float | None, seconds: flo
 
 
 HEADER = (f"{'setup':9} {'seed':>4} {'fps':>4} {'size':>9} {'hfov':>4} {'h_m':>4} {'pitch':>5} "
+          f"{'m/s':>4} "
           f"{'path%':>6} {'v_err%':>6} {'v_r':>5} {'dPitch':>6} {'roll':>6} {'dElev':>6} "
           f"{'pts':>4} {'warn':>4} {'s':>4}")
 
@@ -137,6 +144,7 @@ HEADER = (f"{'setup':9} {'seed':>4} {'fps':>4} {'size':>9} {'hfov':>4} {'h_m':>4
 def _print_row(setup: Setup, r: dict) -> None:
     print(f"{setup.name:9} {r['seed']:4d} {setup.fps:4.0f} {setup.width:4d}x{setup.height:<4d} "
           f"{setup.hfov:4.0f} {setup.camera_height:4.1f} {setup.pitch:5.1f} "
+          f"{r['mean_speed']:4.1f} "
           f"{r['path_pct']:+6.1f} {r['speed_err_pct']:6.1f} {r['speed_r']:5.2f} "
           f"{r['pitch_err_deg']:+6.3f} {r['roll_deg']:+6.3f} {_signed(r['elevation_err_deg'])} "
           f"{r['road_points']:4.0f} {r['warnings']:4d} {r['seconds']:4.0f}", flush=True)
@@ -163,10 +171,11 @@ def main() -> None:
     args = ap.parse_args()
     extra = [a for arg in args.dashvo_arg for a in shlex.split(arg)]
     chosen = [s for s in SETUPS if s.name in args.setups]
-    print("columns: path% metric path vs the rendered poses; v_err% median relative speed "
-          "error; v_r its correlation; dPitch estimated minus rendered camera pitch (deg, "
-          "down positive); roll estimated (rendered 0); dElev direction of travel's "
-          "elevation error (deg, --directions); pts median road points a window")
+    print("columns: m/s the drive's mean speed; path% metric path vs the rendered poses; "
+          "v_err% median relative speed error; v_r its correlation; dPitch estimated minus "
+          "rendered camera pitch (deg, down positive); roll estimated (rendered 0); dElev "
+          "direction of travel's elevation error (deg, --directions); pts median road points "
+          "a window")
     print(HEADER)
     rows = []
     with tempfile.TemporaryDirectory(dir=args.work) as tmp:
@@ -181,7 +190,9 @@ def main() -> None:
                 except Exception as exc:  # one failed drive must not end the sweep
                     print(f"{setup.name:9} {seed:4d} FAILED: {type(exc).__name__}: {exc}")
                     continue
-                r = _row(setup, seed, s, elev, time.perf_counter() - t)
+                meta = json.loads((seq / "metadata.json").read_text())
+                r = _row(setup, seed, s, elev, time.perf_counter() - t,
+                         meta["speed_mps"]["mean"])
                 _print_row(setup, r)
                 rows.append(r)
     paths = [r["path_pct"] for r in rows if np.isfinite(r["path_pct"])]

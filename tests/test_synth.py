@@ -174,3 +174,17 @@ def test_cli_errors(tmp_path, capsys):
     assert main(["synth", "--out", str(tmp_path / "full"), "--duration", "1"]) == 2
     err = capsys.readouterr().err
     assert "not empty" in err and "Traceback" not in err
+
+
+def test_speed_scale_makes_a_faster_road(tmp_path, capsys):
+    """`--speed-scale K`: K times the speeds and the road's straights and radii (the same
+    turn rates); out of 0.25-4 it is an error."""
+    from dashvo.synth.path import make_drive
+
+    town = make_drive(np.random.default_rng(0), 10.0, 20.0)
+    highway = make_drive(np.random.default_rng(0), 10.0, 20.0, speed_scale=2.5)
+    np.testing.assert_allclose(highway.speeds, 2.5 * town.speeds)
+    curvature = [np.abs(np.diff(d.road.psi)).max() / 0.05 for d in (town, highway)]
+    assert curvature[1] == pytest.approx(curvature[0] / 2.5, rel=0.05)
+    assert main(["synth", "--out", str(tmp_path / "x"), "--speed-scale", "5"]) == 2
+    assert "Traceback" not in capsys.readouterr().err

@@ -33,6 +33,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="camera pitch, down positive, degrees (default 0: level)")
     p.add_argument("--shake", type=flag(0, 5), default=0.0, metavar="DEG",
                    help="smooth pitch bumps of up to DEG degrees (and half in roll; default 0)")
+    p.add_argument("--speed-scale", type=flag(0.25, 4), default=1.0, metavar="K",
+                   help="speeds (about 6-13 m/s) and the road's straights and radii times K "
+                        "(default 1; 2.5: a highway drive with the same turn rates)")
     p.add_argument("--video", action="store_true", help="write drive.mp4 instead of PNGs")
     p.add_argument("--workers", type=flag(1, 64, integer=True),
                    help="render processes (default: CPU count)")
@@ -60,7 +63,8 @@ def run(args: argparse.Namespace) -> int:
                      width=args.width, height=args.height, video=args.video,
                      overwrite=args.overwrite, hfov_deg=args.hfov,
                      cam_height=args.camera_height, workers=args.workers,
-                     pitch_deg=args.pitch, shake_deg=args.shake, progress=progress)
+                     pitch_deg=args.pitch, shake_deg=args.shake,
+                     speed_scale=args.speed_scale, progress=progress)
     if not args.quiet and sys.stderr.isatty():
         print(file=sys.stderr)
     print(f"synth: {res.frames} frames ({res.frames / res.fps:.1f} s at {res.fps:g} fps), "

@@ -85,7 +85,7 @@ def synthesize(out_dir: str | os.PathLike, seed: int = 0, duration: float = 60.0
                fps: float = 20.0, width: int = 640, height: int = 360, video: bool = False,
                overwrite: bool = False, hfov_deg: float = 70.0, cam_height: float = 1.5,
                workers: int | None = None, noise_sigma: float = 1.0,
-               pitch_deg: float = 0.0, shake_deg: float = 0.0,
+               pitch_deg: float = 0.0, shake_deg: float = 0.0, speed_scale: float = 1.0,
                progress: Callable[[int, int], None] | None = None) -> SynthResult:
     """Render a drive of `duration` s at `fps` into `out_dir`.
 
@@ -93,16 +93,21 @@ def synthesize(out_dir: str | os.PathLike, seed: int = 0, duration: float = 60.0
     camera, world = first camera frame), groundtruth.tum, times.txt, calib.txt, camera.yaml
     and metadata.json. The same `seed` gives the same files. `pitch_deg` tilts the camera
     down (constant), `shake_deg` adds smooth bumps in pitch (and half of it in roll).
+    `speed_scale` multiplies the speeds (about 6-13 m/s) and the road's straights and radii:
+    a faster road with the same turn rates (2.5: a highway drive).
     """
     _check(duration, fps, width, height, video)
     if not (-20 <= pitch_deg <= 20 and 0 <= shake_deg <= 5):
         raise ConfigError("pitch must be within +-20 degrees and shake within 0..5 degrees")
+    if not (0.25 <= speed_scale <= 4 and math.isfinite(speed_scale)):
+        raise ConfigError("the speed scale must be between 0.25 and 4")
     if not 0 <= seed < 2**32:
         raise ConfigError(f"the seed must be an integer in [0, 2^32), not {seed}")
     # Everything is written into a staging folder and replaces the earlier drive at the end.
     with open_output(out_dir, overwrite, names=SYNTH_OUTPUTS) as stage:
         res = _synthesize(stage, seed, duration, fps, width, height, video, hfov_deg,
-                          cam_height, workers, noise_sigma, pitch_deg, shake_deg, progress)
+                          cam_height, workers, noise_sigma, pitch_deg, shake_deg, speed_scale,
+                          progress)
     final = Path(out_dir)
     res.files = {k: str(final / Path(v).relative_to(stage)) for k, v in res.files.items()}
     res.out_dir = final
@@ -124,13 +129,13 @@ class _World:
 
 def _synthesize(out: Path, seed: int, duration: float, fps: float, width: int, height: int,
                 video: bool, hfov_deg: float, cam_height: float, workers: int | None,
-                noise_sigma: float, pitch_deg: float, shake_deg: float,
+                noise_sigma: float, pitch_deg: float, shake_deg: float, speed_scale: float,
                 progress: Callable[[int, int], None] | None) -> SynthResult:
     from dashvo.synth.writer import write_side_files
 
     t0 = time.perf_counter()
     w = _build_world(seed, duration, fps, width, height, hfov_deg, cam_height, noise_sigma,
-                     pitch_deg, shake_deg)
+                     pitch_deg, shake_deg, speed_scale)
     t1 = time.perf_counter()
     n = len(w.out_poses)
     n_workers = max(1, min(workers or (os.cpu_count() or 1), 8))
@@ -149,6 +154,7 @@ def _synthesize(out: Path, seed: int, duration: float, fps: float, width: int, h
         "camera_height_m": cam_height,
         "camera_pitch_deg": pitch_deg,
         "camera_shake_deg": shake_deg,
+        "speed_scale": speed_scale,
         **_drive_figures(w, cam_height, length),
         "output": "drive.mp4" if video else "image_0/",
         "scene_seconds": round(t1 - t0, 3),
@@ -162,7 +168,7 @@ def _synthesize(out: Path, seed: int, duration: float, fps: float, width: int, h
 
 def _build_world(seed: int, duration: float, fps: float, width: int, height: int,
                  hfov_deg: float, cam_height: float, noise_sigma: float, pitch_deg: float,
-                 shake_deg: float) -> _World:
+                 shake_deg: float, speed_scale: float = 1.0) -> _World:
     """The drive, its scene (both from `seed`, in this order), camera, renderer and the
     poses written out (tilted by the pitch and shake when asked)."""
     from dashvo.synth.path import make_drive
@@ -171,7 +177,7 @@ def _build_world(seed: int, duration: float, fps: float, width: int, height: int
     from dashvo.synth.tilt import TiltedRenderer, camera_tilt, tilt_rotation
 
     rng = np.random.default_rng(seed)
-    drive = make_drive(rng, duration, fps, height=cam_height)
+    drive = make_drive(rng, duration, fps, height=cam_height, speed_scale=speed_scale)
     scene = build_scene(rng, drive.road)
     cam = CameraModel.from_fov(width, height, hfov_deg)
     cam.source = f"dashvo synth (seed {seed})"

@@ -53,19 +53,21 @@ def yaw_rotation(psi: float) -> np.ndarray:
     return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
-def make_road(rng: np.random.Generator, length: float, start_xz: np.ndarray) -> RoadLine:
+def make_road(rng: np.random.Generator, length: float, start_xz: np.ndarray,
+              scale: float = 1.0) -> RoadLine:
     """A centre line of `length` m: straights of 30-110 m and turns of 40-100 deg (radius
-    14-40 m), alternating in direction mostly so the drive stays compact."""
+    14-40 m), alternating in direction mostly so the drive stays compact; straights and radii
+    times `scale` (a faster road: the same turn rates at `scale` times the speed)."""
     kappa: list[float] = []
     side = rng.choice([-1.0, 1.0])
     total = 0.0
     first = True
     while total < length + 50:
-        straight = rng.uniform(30, 110) if not first else rng.uniform(40, 60)
+        straight = (rng.uniform(30, 110) if not first else rng.uniform(40, 60)) * scale
         first = False
         kappa += [0.0] * int(straight / DS)
         angle = math.radians(rng.uniform(40, 100))
-        radius = rng.uniform(14, 40)
+        radius = rng.uniform(14, 40) * scale
         arc = angle * radius
         n = int(arc / DS)
         # smooth entry/exit: curvature ramps over a quarter of the arc (clothoid-like)
@@ -80,11 +82,13 @@ def make_road(rng: np.random.Generator, length: float, start_xz: np.ndarray) -> 
     return RoadLine(xz, psi, np.arange(len(psi)) * DS)
 
 
-def speed_profile(rng: np.random.Generator, times: np.ndarray) -> np.ndarray:
-    """Speeds (m/s) between about 5 and 14 m/s, changing smoothly every few seconds."""
+def speed_profile(rng: np.random.Generator, times: np.ndarray, scale: float = 1.0
+                  ) -> np.ndarray:
+    """Speeds (m/s) between about 5 and 14 m/s times `scale`, changing smoothly every few
+    seconds."""
     knots_t = np.arange(0.0, times[-1] + 8.0, rng.uniform(4, 7))
-    knots_v = rng.uniform(6.0, 13.0, len(knots_t))
-    knots_v[0] = rng.uniform(7.0, 10.0)
+    knots_v = rng.uniform(6.0, 13.0, len(knots_t)) * scale
+    knots_v[0] = rng.uniform(7.0, 10.0) * scale
     v = np.interp(times, knots_t, knots_v)
     # smooth with a moving average of ~2 s
     k = max(1, int(round(2.0 / max(times[1] - times[0], 1e-3)))) if len(times) > 1 else 1
@@ -93,14 +97,16 @@ def speed_profile(rng: np.random.Generator, times: np.ndarray) -> np.ndarray:
 
 
 def make_drive(rng: np.random.Generator, duration: float, fps: float, height: float = 1.5,
-               lane_offset: float = 1.75) -> Drive:
-    """Camera at `height` m in the right lane (`lane_offset` m right of the centre line)."""
+               lane_offset: float = 1.75, speed_scale: float = 1.0) -> Drive:
+    """Camera at `height` m in the right lane (`lane_offset` m right of the centre line);
+    `speed_scale` multiplies the speeds and the road's straights and radii (2.5: a highway
+    at 15-33 m/s with the turn rates of the town drive)."""
     n = max(3, int(round(duration * fps)))
     times = np.arange(n) / fps
-    speeds = speed_profile(rng, times)
+    speeds = speed_profile(rng, times, speed_scale)
     s = np.concatenate([[0.0], np.cumsum(0.5 * (speeds[1:] + speeds[:-1]) / fps)])
     s += 20.0  # start 20 m into the road: there is road behind the camera too
-    road = make_road(rng, float(s[-1]) + 80.0, np.array([-lane_offset, -20.0]))
+    road = make_road(rng, float(s[-1]) + 80.0, np.array([-lane_offset, -20.0]), speed_scale)
     cam_xz, psi = road.at(s)
     cam_xz = cam_xz + lane_offset * np.stack([np.cos(psi), -np.sin(psi)], 1)
     # the road starts straight for 40+ m, so the first camera sits at x = 0, z = 0
