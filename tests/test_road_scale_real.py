@@ -281,6 +281,25 @@ def test_synthetic_drive_with_pitch_bumps_keeps_its_scale(tmp_path):
     assert not math.isnan(s["speed"]["camera_pitch_deg_median"])
 
 
+def test_synthetic_highway_drive_is_measured_through_short_lived_road_points(tmp_path):
+    """`dashvo synth --speed-scale 2.5 --fps 20`: 24 m/s, 1.2 m a frame, a window of three
+    frames. Most road points last a frame or two, few the whole window: lost points measure
+    the window over the share they were followed (`speed.plane.partial_tracks`, the default),
+    and the path stays within 3 %. Without them (measured: 5 road points a window, the road
+    in 11 of 67 windows) the run warns that the scale is uncertain."""
+    seq = tmp_path / "highway"
+    assert main(["synth", "--out", str(seq), "--duration", "10", "--fps", "20",
+                 "--speed-scale", "2.5", "--seed", "2", "--quiet"]) == 0
+    s = _run(tmp_path / "o", seq, "--camera-height", 1.5)
+    assert abs(s["speed"]["vs_ground_truth"]["path_length_error"]) < 0.03
+    assert not any("measured in only" in w for w in s["warnings"])
+    cfg = tmp_path / "whole.toml"
+    cfg.write_text("[speed.plane]\npartial_tracks = false\n")
+    whole = _run(tmp_path / "w", seq, "--camera-height", 1.5, "--config", cfg)
+    assert whole["speed"]["median_road_points"] < 0.7 * s["speed"]["median_road_points"]
+    assert any("measured in only" in w for w in whole["warnings"])
+
+
 def test_threads_give_the_same_run_as_one(data_dir):
     """Road points follow on the speed thread and lengths are measured on the motion worker:
     the run must be the one a single thread gives (no shared state raced)."""

@@ -15,7 +15,9 @@ from dashvo.speed.plane import (
     normal_information,
     normal_perpendicular_to,
     point_lengths,
+    point_motions,
     robust_length,
+    robust_translation,
     tangent_basis,
     tilted_pitch,
 )
@@ -86,6 +88,43 @@ def test_points_off_the_road_do_not_move_the_length():
     assert est.mask[:60].mean() > 0.8 and est.mask[60:].mean() < 0.3
     per_point = point_lengths(X1, X2, R, t, n, h)
     assert abs(np.median(per_point) / lam - 1) > abs(est.length / lam - 1)
+
+
+def test_point_motions_split_the_window_evenly():
+    R, t = _motion()
+    Rs, M = point_motions(R, np.array([1.0, 0.5, 0.25]))
+    np.testing.assert_allclose(Rs[0], R, atol=1e-15)
+    np.testing.assert_allclose(M[0], np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(Rs[1] @ Rs[1], R, atol=1e-12)
+    np.testing.assert_allclose(Rs[2] @ Rs[2] @ Rs[2] @ Rs[2], R, atol=1e-12)
+    # the camera's centre, -R^T T, has moved a quarter of its way at a quarter of the window
+    c = -R.T @ t
+    np.testing.assert_allclose(-Rs[2].T @ (M[2] @ t), 0.25 * c, atol=1e-12)
+
+
+def test_points_lost_within_the_window_measure_it_over_their_share():
+    """Road points followed for a third, two thirds or all of a window (near ones leave the
+    frame early at speed): with their shares the length, the translation and the normal come
+    out exact; taken as spanning the whole window they read it short."""
+    rng = np.random.default_rng(6)
+    n, h, lam = ground_normal(math.radians(1.2), math.radians(-0.4)), 1.5, 2.0
+    R, t = _motion()
+    count = 90
+    X = np.c_[rng.uniform(-4, 4, count), np.zeros(count), rng.uniform(4.0, 30.0, count)]
+    X[:, 1] = (h - n[0] * X[:, 0] - n[2] * X[:, 2]) / n[1]
+    frac = rng.choice([1 / 3, 2 / 3, 1.0], count)
+    Rs, M = point_motions(R, frac)
+    X2 = np.einsum("nij,nj->ni", Rs, X) + lam * (M @ t)
+    x1, x2 = X / X[:, 2:3], X2 / X2[:, 2:3]
+    est = robust_length(x1, x2, R, t, n, h, F, frac=frac)
+    assert est.length == pytest.approx(lam, rel=1e-6) and est.inliers == count
+    whole = robust_length(x1, x2, R, t, n, h, F)
+    assert not whole.ok or whole.length < 0.9 * lam or whole.inliers < 0.5 * count
+    tr = robust_translation(x1, x2, R, n, h, F, frac=frac)
+    np.testing.assert_allclose(tr.T, lam * t, rtol=1e-6, atol=1e-9)
+    delta, info, _ = normal_information(x1, x2, R, lam * t, n, h, F, tangent_basis(n),
+                                        free=t, frac=frac)
+    assert np.abs(delta).max() < 1e-6 and np.all(np.linalg.eigvalsh(info) > 0)
 
 
 def test_too_few_or_motionless_points_give_no_length():
@@ -169,7 +208,7 @@ def _window(road_tilt_deg: float, travel_pitch_deg: float = 1.0, road_pitch_deg:
     px1, px2 = (x1 @ cam.K.T)[:, :2], (x2 @ cam.K.T)[:, :2]
     empty = np.zeros((0, 2), np.float32)
     road = RoadCorrespondences(empty, empty, np.zeros((0, 3), np.float32),
-                               np.zeros((150, 3), np.float32))
+                               np.zeros((150, 3), np.float32), np.ones(0))
     w = scale.measure(R.T, c, True, False, road, px1, px2, WindowPrior(n_travel, np.eye(3)),
                       0.0, 0.1)
     return w
@@ -229,7 +268,7 @@ def test_points_riding_over_the_road_do_not_replace_the_direction():
     px1, px2 = (x1 @ cam.K.T)[:, :2], (x2 @ cam.K.T)[:, :2]
     empty = np.zeros((0, 2), np.float32)
     road = RoadCorrespondences(empty, empty, np.zeros((0, 3), np.float32),
-                               np.zeros((85, 3), np.float32))
+                               np.zeros((85, 3), np.float32), np.ones(0))
     w = scale.measure(R.T, c, True, False, road, px1, px2, WindowPrior(n, np.eye(3)), 0.0, 0.1)
     assert w.length == pytest.approx(1.2, rel=0.02)
 

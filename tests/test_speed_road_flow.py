@@ -27,16 +27,46 @@ def test_points_follow_a_known_shift_through_a_window_and_carry_on():
     shift = np.array([1.5, 2.25])
     for k in range(4):  # window of three frame steps
         flow.track(_shifted(base, *(k * shift)))
-    start, end, tensors = flow.close_window()
+    start, end, tensors, frac = flow.close_window()
+    assert np.all(frac == 1.0)  # none lost on this texture
     assert len(start) >= 30 and tensors.shape == (len(start), 3)
     assert np.all(mask[start[:, 1].astype(int), start[:, 0].astype(int)])
     np.testing.assert_allclose(end - start, np.tile(3 * shift, (len(start), 1)), atol=0.1)
     # the next window starts where this one ended, topped up with new points
     for k in range(4, 6):
         flow.track(_shifted(base, *(k * shift)))
-    start2, end2, _ = flow.close_window()
+    start2, end2, _, _ = flow.close_window()
     assert len(start2) >= len(start)
     np.testing.assert_allclose(end2 - start2, np.tile(2 * shift, (len(start2), 1)), atol=0.1)
+
+
+def test_points_lost_within_a_window_give_their_last_position_and_share():
+    """12 px a frame down: points near the frame's bottom leave it before the window's third
+    step. They come back at their last position with the share of the window's time they
+    were followed (frames 0.10 and 0.25 s into a 0.30 s window); without `partial`, not."""
+    base = _texture(seed=2)
+    h, w = base.shape
+    mask = np.zeros(base.shape, bool)
+    mask[150:232, 40:280] = True
+    times = [0.0, 0.10, 0.25, 0.30]
+    got = []
+    for partial in (True, False):
+        flow = RoadFlow(w, h, max_points=80, partial=partial)
+        flow.set_region(mask)
+        for k, t in enumerate(times):
+            flow.track(_shifted(base, 0, 12 * k), t)
+        got.append(flow.close_window())
+    tracks, whole = got
+    full = tracks.fraction == 1.0
+    assert full.sum() >= 10 and (~full).sum() >= 10
+    assert set(np.round(tracks.fraction[~full], 6)) <= {round(0.10 / 0.30, 6),
+                                                         round(0.25 / 0.30, 6)}
+    frames = np.where(full, 3, np.where(tracks.fraction < 0.5, 1, 2))
+    err = np.abs(tracks.end - tracks.start - np.c_[np.zeros(len(frames)), 12.0 * frames])
+    # LK finds a wrong match now and then at the frame's edge: the robust fit's to reject
+    assert np.mean(err.max(axis=1) < 0.5) > 0.9 and np.mean(err[full].max(axis=1) < 0.1) > 0.9
+    assert np.all(whole.fraction == 1.0) and len(whole.start) == full.sum()
+    np.testing.assert_array_equal(whole.start, tracks.start[full])
 
 
 def test_homography_prediction_finds_points_that_jump_far():
@@ -53,7 +83,7 @@ def test_homography_prediction_finds_points_that_jump_far():
         flow.track(base)
         flow.track(_shifted(base, 0, 30))
         results.append(flow.close_window())
-    (s0, e0, _), (s1, e1, _) = results
+    (s0, e0, _, _), (s1, e1, _, _) = results
     good0 = np.abs((e0 - s0)[:, 1] - 30) < 0.2
     good1 = np.abs((e1 - s1)[:, 1] - 30) < 0.2
     assert good1.sum() > 0.9 * len(s1) and good1.sum() > good0.sum()
@@ -93,7 +123,7 @@ def test_warping_the_frame_before_follows_road_that_grows_and_shears():
         flow.set_prediction(H)
         flow.track(base)
         flow.track(nxt)
-        start, end, _ = flow.close_window()
+        start, end, _, _ = flow.close_window()
         want = cv2.perspectiveTransform(start.reshape(-1, 1, 2).astype(np.float64), H)
         out.append((len(start), np.linalg.norm(end - want.reshape(-1, 2), axis=1)))
     (n_plain, err_plain), (n_warp, err_warp) = out

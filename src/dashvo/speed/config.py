@@ -81,6 +81,10 @@ class PlaneScaleConfig:
     # frame to frame, which Lucas-Kanade's shifted window does not model (more and better
     # points at 2-3 m a frame; off by default: snippet_a reads longer, README)
     lk_warp: bool = False
+    # A road point lost before the window's end still measures it, over the share of the
+    # window it was followed (the camera's motion within a window taken as steady): at
+    # highway speeds or several frames a window, most road points do not last a window.
+    partial_tracks: bool = True
     # The corridor ahead in which points count as road, in camera heights (scale-free):
     # half its width, and how far it reaches.
     corridor_width: float = 1.8

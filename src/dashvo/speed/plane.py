@@ -11,6 +11,13 @@ Normals are parametrised by pitch `theta` (camera tilted down: positive) and rol
 
 Arrays: `x1`, `x2` (N, 3) normalised homogeneous image points (last column 1); residuals and
 thresholds in pixels (`f`: focal length in pixels turns normalised units into pixels).
+
+A road point that was lost before the window's end gives its last position, reached a share
+`frac` (N,) of the way through the window (1: tracked to the end). Within a window the camera
+is taken to move at constant velocity along a straight line and to turn at a constant rate:
+at share `s` its rotation is `R^s` and its translation `s R^s R^T T` (`point_motions`), so
+such a point's two equations stay linear in the window's `lam` (or `T`). Without `frac`
+every point spans the window and the arithmetic is that of the whole-window form.
 """
 
 from __future__ import annotations
@@ -20,6 +27,8 @@ from dataclasses import dataclass
 from typing import TypeVar
 
 import numpy as np
+
+from dashvo.trajectory.poses import rot_to_rotvec, rotvec_to_rot
 
 # Tukey's biweight: residuals beyond this many thresholds carry no weight in the refinement.
 _TUKEY_C = 2.0
@@ -59,6 +68,38 @@ def plane_points(x1: np.ndarray, n: np.ndarray, h: float) -> np.ndarray:
         X = x1 * (h / d)[:, None]
     X[d <= 1e-6] = np.nan
     return X
+
+
+def point_motions(R: np.ndarray, frac: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per point, the motion from the window's first camera to where it was last seen, a
+    share `frac` (N,) in (0, 1] of the way: rotations `R^s` (N, 3, 3), and maps `M` (N, 3, 3)
+    taking the window's translation `T` (`X2 = R X1 + T`) to the point's, `s R^s R^T T` (the
+    camera's centre moves the share `s` of its way along a straight line)."""
+    frac = np.asarray(frac, dtype=np.float64)
+    rv = rot_to_rotvec(R)
+    Rs = np.empty((len(frac), 3, 3))
+    for s in np.unique(frac):  # a window's shares are few: whole frames of it
+        Rs[frac == s] = R if s == 1.0 else rotvec_to_rot(s * rv)
+    M = frac[:, None, None] * (Rs @ R.T)
+    return Rs, M
+
+
+def _rotate(X: np.ndarray, R: np.ndarray, Rs: np.ndarray | None) -> np.ndarray:
+    """`R X` (N, 3) for every point, or each point's own `Rs` (N, 3, 3) when given."""
+    return X @ R.T if Rs is None else np.einsum("nij,nj->ni", Rs, X)
+
+
+def _translate(T: np.ndarray, M: np.ndarray | None) -> np.ndarray:
+    """The window's translation `T` (3,) as each point sees it: `T`, or `M T` (N, 3)."""
+    return T if M is None else M @ T
+
+
+def moved_road_points(x1: np.ndarray, n: np.ndarray, h: float, R: np.ndarray, T: np.ndarray,
+                      frac: np.ndarray | None = None) -> np.ndarray:
+    """(N, 3) road points behind `x1` (N, 3) in the camera where each was last seen: `R X1 +
+    T`, or each point's share `frac` (N,) of that motion (`point_motions`)."""
+    Rs, M = point_motions(R, frac) if frac is not None else (None, None)
+    return _rotate(plane_points(x1, n, h), R, Rs) + _translate(np.asarray(T, float), M)
 
 
 def ground_axes(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -140,22 +181,28 @@ def reprojection_residuals(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, t: np.
 
 def _residuals(P: np.ndarray, x2: np.ndarray, t: np.ndarray, lam: float | np.ndarray,
                f: float) -> np.ndarray:
-    """`reprojection_residuals` for the rotated road points `P = R X1` (N, 3)."""
+    """`reprojection_residuals` for the rotated road points `P = R X1` (N, 3); `t` (3,), or
+    one per point (N, 3)."""
     lam_arr = np.asarray(lam, dtype=np.float64)
-    r = _projection_distances(P, x2, lam_arr.reshape(-1, 1) * t[None, :], f, np.nan)
+    T = (lam_arr.reshape(-1, 1) * t[None, :] if t.ndim == 1
+         else lam_arr.reshape(-1, 1, 1) * t[None])
+    r = _projection_distances(P, x2, T, f, np.nan)
     return r[0] if lam_arr.ndim == 0 else r
 
 
 def _projection_distances(P: np.ndarray, x2: np.ndarray, T: np.ndarray, f: float,
                           behind: float) -> np.ndarray:
     """(K, N) pixel distances between `x2` (N, 3) and the projections of the points `P` (N, 3)
-    moved by each translation `T` (K, 3); `behind` where a moved point is not in front of the
-    camera. Coordinate by coordinate, without (K, N, 3) temporaries: 4 times faster on
-    the MSAC hypotheses than the stacked form, and the same numbers bit for bit."""
+    moved by each translation `T` (K, 3), or by one per point (K, N, 3); `behind` where a
+    moved point is not in front of the camera. Coordinate by coordinate, without (K, N, 3)
+    temporaries: 4 times faster on the MSAC hypotheses than the stacked form, and the same
+    numbers bit for bit."""
+    Tx, Ty, Tz = (T[:, 0:1], T[:, 1:2], T[:, 2:3]) if T.ndim == 2 else \
+        (T[..., 0], T[..., 1], T[..., 2])
     with np.errstate(divide="ignore", invalid="ignore"):
-        qz = P[None, :, 2] + T[:, 2:3]
-        dx = x2[None, :, 0] - (P[None, :, 0] + T[:, 0:1]) / qz
-        dy = x2[None, :, 1] - (P[None, :, 1] + T[:, 1:2]) / qz
+        qz = P[None, :, 2] + Tz
+        dx = x2[None, :, 0] - (P[None, :, 0] + Tx) / qz
+        dy = x2[None, :, 1] - (P[None, :, 1] + Ty) / qz
         dx *= dx
         dy *= dy
         dx += dy
@@ -189,19 +236,23 @@ def no_length(points: int) -> PlaneLength:
 def robust_length(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, t: np.ndarray,
                   n: np.ndarray, h: float, f: float, threshold_px: float | np.ndarray = 1.0,
                   max_length: float = math.inf, min_inliers: int = 3,
-                  allow_reverse: bool = False) -> PlaneLength:
+                  allow_reverse: bool = False, frac: np.ndarray | None = None) -> PlaneLength:
     """The window's length over all road candidates: MSAC over the per-point lengths (each
     a hypothesis; cost = sum of squared pixel residuals capped at the threshold), then
     Tukey-weighted least squares on the reprojection error. Points that are not on the road
     (kerbs, cars, a cyclist riding ahead, the own hood) disagree and drop out; near points,
     whose image motion is largest per metre, weigh the most. A hypothesis needs at least
     `min_inliers` points within the threshold. `threshold_px` may be one per point (N,): the
-    tracking error allowed grows with how far a point moved; residuals count in units of it."""
+    tracking error allowed grows with how far a point moved; residuals count in units of it.
+    `frac` (N,): the share of the window each point spans (see the module's docstring)."""
     N = len(x1)
     if N < min_inliers:
         return no_length(N)
     thr = np.broadcast_to(np.asarray(threshold_px, dtype=np.float64), (N,))
-    P = plane_points(x1, n, h) @ R.T
+    Rs, M = point_motions(R, frac) if frac is not None else (None, None)
+    P = _rotate(plane_points(x1, n, h), R, Rs)
+    t = _translate(t, M)  # each point's translation per unit of the window's length
+    tz = np.broadcast_to(t[..., 2], (N,))
     a, b = _length_equations(P, x2, t)
     lam_i = _per_point_lengths(a, b)
     lo = -max_length if allow_reverse else 0.0
@@ -223,7 +274,7 @@ def robust_length(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, t: np.ndarray,
             return no_length(N)
         w = (1.0 - (res[use] / _TUKEY_C) ** 2) ** 2 / thr[use] ** 2
         # pixel residual of point j ~ f (a_j lam - b_j) / Z2_j: divide the rows by Z2
-        z2 = P[use, 2] + lam * t[2]
+        z2 = P[use, 2] + lam * tz[use]
         aw = a[use] / z2[:, None]
         bw = b[use] / z2[:, None]
         new = float((w[:, None] * aw * bw).sum() / (w[:, None] * aw * aw).sum())
@@ -241,7 +292,7 @@ def robust_length(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, t: np.ndarray,
     k = int(inl.sum())
     if k < min_inliers:
         return no_length(N)
-    z2 = P[inl, 2] + lam * t[2]
+    z2 = P[inl, 2] + lam * tz[inl]
     # information in units of the thresholds: (px / threshold)^2 per (unit of h)^2
     info = float((((a[inl] / z2[:, None]) ** 2).sum(axis=1) / thr[inl] ** 2).sum()) * f * f
     rms = float(np.sqrt(np.mean(res_px[inl] ** 2)))
@@ -253,7 +304,8 @@ def robust_length(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, t: np.ndarray,
 
 def normal_information(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, T: np.ndarray,
                        n: np.ndarray, h: float, f: float, basis: np.ndarray,
-                       free: np.ndarray | None = None, step: float = 1e-4
+                       free: np.ndarray | None = None, step: float = 1e-4,
+                       frac: np.ndarray | None = None
                        ) -> tuple[np.ndarray, np.ndarray, float]:
     """What one window's road points say about the normal, with the motion left free.
 
@@ -263,18 +315,20 @@ def normal_information(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, T: np.ndar
     frees only the length). Linearises the pixel residuals in (tilt_1, tilt_2, T moves) and
     eliminates the moves (Schur complement). Returns (delta (2,), information (2, 2) in
     1/rad^2, residual variance px^2): `n + basis @ delta` explains the points best, with
-    covariance `var * inv(information)`."""
+    covariance `var * inv(information)`. `frac` (N,): as in `robust_length`."""
     T = np.asarray(T, dtype=np.float64)
     free = np.eye(3) if free is None else np.asarray(free, dtype=np.float64).reshape(3, -1)
-    base = _stacked_residuals(x1, x2, R, T, n, h, f)
+    motions = point_motions(R, frac) if frac is not None else (None, None)
+    base = _stacked_residuals(x1, x2, R, T, n, h, f, motions)
     cols = []
     for k in range(2):
         nk = n + step * basis[:, k]
-        cols.append((_stacked_residuals(x1, x2, R, T, nk / np.linalg.norm(nk), h, f)
+        cols.append((_stacked_residuals(x1, x2, R, T, nk / np.linalg.norm(nk), h, f, motions)
                      - base) / step)
     dT = step * max(float(np.linalg.norm(T)), 1e-3)
     for k in range(free.shape[1]):
-        cols.append((_stacked_residuals(x1, x2, R, T + dT * free[:, k], n, h, f) - base) / dT)
+        cols.append((_stacked_residuals(x1, x2, R, T + dT * free[:, k], n, h, f, motions)
+                     - base) / dT)
     J = np.stack(cols, axis=1)
     ok = np.all(np.isfinite(J), axis=1) & np.isfinite(base)
     J, base = J[ok], base[ok]
@@ -325,16 +379,21 @@ def tangent_basis(n: np.ndarray) -> np.ndarray:
 
 def _length_equations(P: np.ndarray, x2: np.ndarray, t: np.ndarray
                       ) -> tuple[np.ndarray, np.ndarray]:
-    """(N, 2) coefficients a, b of `a lam = b` for rotated road points `P = R X1` (N, 3)."""
-    a = np.stack([x2[:, 0] * t[2] - t[0], x2[:, 1] * t[2] - t[1]], axis=1)
+    """(N, 2) coefficients a, b of `a lam = b` for rotated road points `P = R X1` (N, 3);
+    `t` (3,), or one per point (N, 3)."""
+    a = np.stack([x2[:, 0] * t[..., 2] - t[..., 0], x2[:, 1] * t[..., 2] - t[..., 1]], axis=1)
     b = np.stack([P[:, 0] - x2[:, 0] * P[:, 2], P[:, 1] - x2[:, 1] * P[:, 2]], axis=1)
     return a, b
 
 
 def _stacked_residuals(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, T: np.ndarray,
-                       n: np.ndarray, h: float, f: float) -> np.ndarray:
-    """(2N,) signed pixel residuals (x then y) of the correspondences for translation T."""
-    Q = plane_points(x1, n, h) @ R.T + T
+                       n: np.ndarray, h: float, f: float,
+                       motions: tuple[np.ndarray | None, np.ndarray | None] = (None, None)
+                       ) -> np.ndarray:
+    """(2N,) signed pixel residuals (x then y) of the correspondences for translation T;
+    `motions`: each point's (rotation, translation map) of `point_motions`, or none."""
+    Rs, M = motions
+    Q = _rotate(plane_points(x1, n, h), R, Rs) + _translate(T, M)
     with np.errstate(divide="ignore", invalid="ignore"):
         d = (x2[:, :2] - Q[:, :2] / Q[:, 2:3]) * f
     return d.T.ravel()
@@ -386,24 +445,31 @@ def travel_on_road(T: np.ndarray, R: np.ndarray, n: np.ndarray, max_tilt_deg: fl
 def robust_translation(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, n: np.ndarray,
                        h: float, f: float, threshold_px: float | np.ndarray = 1.0,
                        min_inliers: int = 5, iterations: int = 64,
-                       seed: int = 0) -> PlaneTranslation:
+                       seed: int = 0, frac: np.ndarray | None = None) -> PlaneTranslation:
     """The translation of a window whose rotation `R` is known, from road points alone: each
     road point lies at `X1 = x1 h / (n . x1)`, and `x2 x (R X1 + T) = 0` is linear in `T`.
     MSAC over pairs of points, then Tukey-weighted least squares on the reprojection error.
     For windows whose direction of travel the essential matrix could not tell (a sideways
-    answer, too little baseline). Thresholds as in `robust_length`."""
+    answer, too little baseline). Thresholds and `frac` as in `robust_length`."""
     N = len(x1)
     fail = PlaneTranslation(np.full(3, np.nan), 0, N, math.nan, np.zeros(N, bool),
                             np.full((3, 3), np.inf))
     if N < max(min_inliers, 2):
         return fail
     thr = np.broadcast_to(np.asarray(threshold_px, dtype=np.float64), (N,))
-    P = plane_points(x1, n, h) @ R.T
+    Rs, M = point_motions(R, frac) if frac is not None else (None, None)
+    P = _rotate(plane_points(x1, n, h), R, Rs)
     A, b = _translation_equations(P, x2)
+    if M is not None:  # each point's rows act on its own share of T: A_i M_i
+        A = (A.reshape(N, 2, 3) @ M).reshape(2 * N, 3)
     rng = np.random.default_rng(seed)
 
+    def depth(T: np.ndarray) -> np.ndarray:
+        """(N,) depth of each moved point in the camera where it was last seen."""
+        return P[:, 2] + _translate(T, M)[..., 2]
+
     def residuals(T: np.ndarray) -> np.ndarray:
-        Q = P + T
+        Q = P + _translate(T, M)
         with np.errstate(divide="ignore", invalid="ignore"):
             r = np.linalg.norm(x2[:, :2] - Q[:, :2] / Q[:, 2:3], axis=1) * f
         return np.where(Q[:, 2] > 0, r, np.inf)
@@ -421,7 +487,8 @@ def robust_translation(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, n: np.ndar
     if not good.any():
         return fail
     Ts = np.linalg.solve(AtA[good], Atb[good][..., None])[..., 0]  # (K', 3)
-    r = _projection_distances(P, x2, Ts, f, np.inf)
+    r = _projection_distances(P, x2, Ts if M is None else np.einsum("nij,kj->kni", M, Ts),
+                              f, np.inf)
     cost = (np.minimum(r / thr, 1.0) ** 2).sum(axis=1)
     best = Ts[int(np.argmin(cost))]
     T = best
@@ -431,7 +498,7 @@ def robust_translation(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, n: np.ndar
         if use.sum() < min_inliers:
             return fail
         w = (1.0 - (r[use] / _TUKEY_C) ** 2) ** 2
-        z = (P[use, 2] + T[2]) * thr[use]
+        z = depth(T)[use] * thr[use]
         rows = np.stack([2 * np.flatnonzero(use), 2 * np.flatnonzero(use) + 1], axis=1).ravel()
         wr = np.repeat(np.sqrt(w) / z, 2)  # rows in units of each point's threshold
         T, *_ = np.linalg.lstsq(A[rows] * wr[:, None], b[rows] * wr, rcond=None)
@@ -443,7 +510,7 @@ def robust_translation(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, n: np.ndar
         return fail
     rows = np.stack([2 * np.flatnonzero(inl), 2 * np.flatnonzero(inl) + 1], axis=1).ravel()
     # thresholds per unit of T
-    J = A[rows] * (f / np.repeat((P[inl, 2] + T[2]) * thr[inl], 2))[:, None]
+    J = A[rows] * (f / np.repeat(depth(T)[inl] * thr[inl], 2))[:, None]
     rms = float(np.sqrt(np.mean(r_px[inl] ** 2)))
     var = max(float(np.mean(r[inl] ** 2)), 0.0625) * k / max(k - 2, 1)
     try:

@@ -6,19 +6,33 @@ its FAST corners are few. Here corners are taken with a low threshold inside the
 only (Shi-Tomasi, spread by a minimum distance) and tracked with a forward-backward check.
 A window's correspondences are the positions, at its first and last frame, of the points that
 survived the whole window; survivors carry on into the next window, which is topped up with
-new corners on its first frame. With `warp` (`speed.plane.lk_warp`) a point is followed on
-the frame before warped by the road's predicted motion, so that its patch is compared with
-one shaped as it will be (near road stretches by tens of percent a frame at 10 Hz).
+new corners on its first frame. With `partial`, a point lost within a window gives its last
+position too, with the share of the window it was followed (`plane.point_motions`). With
+`warp` (`speed.plane.lk_warp`) a point is followed on the frame before warped by the road's
+predicted motion, so that its patch is compared with one shaped as it will be (near road
+stretches by tens of percent a frame at 10 Hz).
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import cv2
 import numpy as np
 
 _CRITERIA = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)
+
+
+class WindowTracks(NamedTuple):
+    """The road points of one window: pixel positions at its first frame and at the last
+    frame each was followed to (M, 2) float32, their structure tensors where they were taken
+    (M, 3) float32 (see `structure_tensors`), and the share of the window each spans (M,):
+    1 for the points followed to its end, which come first."""
+
+    start: np.ndarray
+    end: np.ndarray
+    tensor: np.ndarray
+    fraction: np.ndarray
 
 
 class RoadFlow:
@@ -29,7 +43,7 @@ class RoadFlow:
     def __init__(self, width: int, height: int, max_points: int = 120,
                  min_distance: float = 8.0, quality: float = 0.01, window: int = 21,
                  levels: int = 3, fb_threshold: float = 0.5, border: int = 8,
-                 warp: bool = False):
+                 warp: bool = False, partial: bool = True):
         self.width, self.height = width, height
         self.max_points = max_points
         self.min_distance = min_distance
@@ -37,6 +51,7 @@ class RoadFlow:
         self.fb_threshold = fb_threshold
         self.border = border
         self.warp = warp  # follow on the frame before warped by the prediction
+        self.partial = partial  # keep the points lost within a window, as far as they went
         self._lk: dict[str, Any] = dict(winSize=(window, window), maxLevel=levels,
                                         criteria=_CRITERIA)
         self.region: np.ndarray | None = None  # (H, W) uint8, 255 = road
@@ -44,6 +59,11 @@ class RoadFlow:
         self.start = np.zeros((0, 2), np.float32)
         self.vel = np.zeros((0, 2), np.float32)
         self.tensor = np.zeros((0, 3), np.float32)  # structure tensor where each was taken
+        self.age = np.zeros(0, np.int64)  # frames each point has been followed in this window
+        # points lost within this window: start, last position, frames followed, tensor
+        self._lost: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+        self._times: list[float] = []  # the window's frame times so far (its first frame's on)
+        self._frames = 0  # frames tracked
         self.prediction: np.ndarray | None = None  # (3, 3) road homography, frame to frame
         self._roi = (0, 0, width, height)  # x0, y0, x1, y1 of the part of the frames tracked
         self._prev: np.ndarray | None = None
@@ -67,9 +87,9 @@ class RoadFlow:
         self._roi = (max(x - margin, 0), max(y - margin, 0), min(x + w + margin, self.width),
                      min(y + h + margin, self.height))
 
-    def track(self, image: np.ndarray) -> None:
-        """Follow the points into `image` (H, W) uint8; first top up the window that opened
-        on the previous frame."""
+    def track(self, image: np.ndarray, time: float | None = None) -> None:
+        """Follow the points into `image` (H, W) uint8 taken at `time` (s; None: frames are
+        evenly spaced); first top up the window that opened on the previous frame."""
         if self._prev is not None and self._seed_pending:
             self._seed(self._prev)
         if self._prev is not None and len(self.pts):
@@ -77,13 +97,32 @@ class RoadFlow:
         elif self._prev is None:
             self._seed(image)
         self._prev = image
+        self._frames += 1
+        self._times.append(float(self._frames) if time is None else float(time))
 
-    def close_window(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(start (M, 2), end (M, 2)) pixel positions of the points tracked through the window
-        that ends at the last tracked frame, and their structure tensors (M, 3) (see
-        `structure_tensors`); that frame opens the next window."""
-        out = self.start.copy(), self.pts.copy(), self.tensor.copy()
+    def close_window(self) -> WindowTracks:
+        """The road points of the window that ends at the last tracked frame: those followed
+        through it, then (with `partial`) those lost in it after one frame or more, at their
+        last position, with the share of the window's time they span. That frame opens the
+        next window."""
+        starts, ends, tensors = [self.start], [self.pts], [self.tensor]
+        fracs = [np.ones(len(self.pts))]
+        times = np.asarray(self._times)
+        span = times[-1] - times[0] if len(times) > 1 else 0.0
+        for start, end, age, tensor in self._lost:
+            if span <= 0:
+                break
+            starts.append(start)
+            ends.append(end)
+            tensors.append(tensor)
+            fracs.append((times[age] - times[0]) / span)
+        out = WindowTracks(np.vstack(starts).astype(np.float32),
+                           np.vstack(ends).astype(np.float32),
+                           np.vstack(tensors).astype(np.float32), np.concatenate(fracs))
         self.start = self.pts.copy()
+        self.age = np.zeros(len(self.pts), np.int64)
+        self._lost = []
+        self._times = self._times[-1:]
         self._seed_pending = True
         return out
 
@@ -128,10 +167,15 @@ class RoadFlow:
         good = (good
                 & (p1[:, 0] >= b) & (p1[:, 0] < w - b) & (p1[:, 1] >= b) & (p1[:, 1] < h - b))
         p1 = p1 + off
+        lost_here = ~good & (self.age >= 1)
+        if self.partial and lost_here.any():  # as far as they were followed in this window
+            self._lost.append((self.start[lost_here], self.pts[lost_here], self.age[lost_here],
+                               self.tensor[lost_here]))
         self.vel = (p1 - self.pts)[good]
         self.pts = p1[good].astype(np.float32)
         self.start = self.start[good]
         self.tensor = self.tensor[good]
+        self.age = self.age[good] + 1
 
     def _predicted(self) -> tuple[np.ndarray | None, np.ndarray]:
         """Where the prediction puts each point in the next frame ((N, 2) px, or None without
@@ -167,6 +211,7 @@ class RoadFlow:
         self.vel = np.vstack([self.vel, self._neighbour_velocity(new)]).astype(np.float32)
         self.pts = np.vstack([self.pts, new])
         self.start = np.vstack([self.start, new])
+        self.age = np.concatenate([self.age, np.zeros(len(new), np.int64)])
         self.tensor = np.vstack([self.tensor, structure_tensors(image, new)]).astype(np.float32)
 
     def _neighbour_velocity(self, new: np.ndarray, k: int = 5) -> np.ndarray:

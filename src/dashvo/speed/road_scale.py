@@ -37,12 +37,12 @@ from dashvo.speed.plane import (
     corridor_mask,
     corridor_polygon,
     ground_normal,
+    moved_road_points,
     no_length,
     normal_angles,
     normal_information,
     normal_perpendicular_to,
     path_offset,
-    plane_points,
     robust_length,
     robust_translation,
     tangent_basis,
@@ -86,7 +86,7 @@ class RoadPlaneScale:
         p = self.pcfg
         self.flow = RoadFlow(camera.width, camera.height, p.max_points, p.min_distance,
                              p.quality, p.lk_window, p.lk_levels, p.fb_threshold,
-                             warp=p.lk_warp) \
+                             warp=p.lk_warp, partial=p.partial_tracks) \
             if p.road_flow else None
         fz = cfg.fusion
         self.speed_filter = SpeedFilter(fz.accel_noise * self.h, fz.gate, fz.reset_after,
@@ -117,7 +117,7 @@ class RoadPlaneScale:
             self._frame_dt = frame.time - self._last_time
         self._last_time = frame.time
         if self.flow is not None:
-            self.flow.track(frame.image)
+            self.flow.track(frame.image, frame.time)
 
     def close_window(self, image: np.ndarray, vo_end: np.ndarray) -> RoadCorrespondences:
         """The extra road points of the window ending with `image` (the last tracked frame),
@@ -126,9 +126,11 @@ class RoadPlaneScale:
             if self.pcfg.vo_features else np.zeros((len(vo_end), 3), np.float32)
         if self.flow is None:
             empty = np.zeros((0, 2), np.float32)
-            return RoadCorrespondences(empty, empty, np.zeros((0, 3), np.float32), vo_tensor)
-        start, end, tensor = self.flow.close_window()
-        return RoadCorrespondences(start, end, tensor, vo_tensor)
+            return RoadCorrespondences(empty, empty, np.zeros((0, 3), np.float32), vo_tensor,
+                                       np.ones(0))
+        tracks = self.flow.close_window()
+        return RoadCorrespondences(tracks.start, tracks.end, tracks.tensor, vo_tensor,
+                                   tracks.fraction)
 
     # -- per window -----------------------------------------------------------------------
 
@@ -164,7 +166,8 @@ class RoadPlaneScale:
             else n_prior
         R = R_rel.T  # X2 = R X1 + T (camera 1 -> camera 2)
         t = -R @ c
-        x1, x2, xy = self._road_points(road, vo_start, vo_end, n, R, t, prior.curvature)
+        x1, x2, xy, frac = self._road_points(road, vo_start, vo_end, n, R, t,
+                                             prior.curvature)
         pitch_deg, roll_deg = (math.degrees(a) for a in normal_angles(n))
         if len(x1) < p.min_inliers:
             return WindowScale(t0, t1, math.nan, math.inf, len(x1), 0, WindowFlag.NO_ROAD,
@@ -172,15 +175,17 @@ class RoadPlaneScale:
         moved_px = np.linalg.norm((x2[:, :2] - x1[:, :2]) * self.f, axis=1)
         moving = moved_px >= p.min_motion_px
         x1m, x2m = x1[moving], x2[moving]
+        fm = None if frac is None else frac[moving]
         thr = p.threshold_px + p.threshold_share * moved_px[moving]
         est: PlaneLength | PlaneTranslation
         est = robust_length(x1m, x2m, R, t, n, self.h, self.f, thr,
-                            min_inliers=p.min_inliers, allow_reverse=self.cfg.allow_reverse) \
+                            min_inliers=p.min_inliers, allow_reverse=self.cfg.allow_reverse,
+                            frac=fm) \
             if known else no_length(len(x1m))
         length, sigma0, T, free = est.length, est.sigma, est.length * t, t
         if not by_direction or p.length == "auto":
             tr = robust_translation(x1m, x2m, R, n_prior, self.h, self.f, thr,
-                                    min_inliers=p.min_inliers)
+                                    min_inliers=p.min_inliers, frac=fm)
             # the road's own translation replaces the essential matrix's direction where the
             # two disagree (a rotation-dominated window at low speed), if it is a motion
             # along the road: forward, and no further out of the road's plane than that
@@ -202,11 +207,13 @@ class RoadPlaneScale:
         inl1, inl2 = x1m[est.mask], x2m[est.mask]
         basis = tangent_basis(n)
         delta, info, var = normal_information(inl1, inl2, R, T, n, self.h, self.f, basis,
-                                              free=free)
+                                              free=free,
+                                              frac=None if fm is None else fm[est.mask])
         n_obs = n + basis @ delta
         normal_obs = (n_obs / np.linalg.norm(n_obs), basis, info, var)
         if isinstance(est, PlaneLength) and p.road_tilt_deg > 0:
-            est, n = self._tilted(est, n, basis, delta, info, var, x1m, x2m, R, t, thr)
+            est, n = self._tilted(est, n, basis, delta, info, var, x1m, x2m, R, t, thr,
+                                  frac=fm)
             length, sigma0, T = est.length, est.sigma, est.length * t
             pitch_deg, roll_deg = (math.degrees(a) for a in normal_angles(n))
         sigma = math.hypot(sigma0, self.cfg.fusion.min_sigma * abs(length))
@@ -216,7 +223,7 @@ class RoadPlaneScale:
             # where the road moved by more than a few px, points that stayed put are on
             # something that moves with the camera
             k = len(xy)
-            Q = plane_points(x1[:k], n, self.h) @ R.T + T
+            Q = moved_road_points(x1[:k], n, self.h, R, T, None if frac is None else frac[:k])
             with np.errstate(divide="ignore", invalid="ignore"):
                 dest = Q[:, :2] / Q[:, 2:3]
                 predicted = np.linalg.norm((x1[:k, :2] - dest) * self.f, axis=1)
@@ -363,12 +370,14 @@ class RoadPlaneScale:
     def _tilted(self, est: PlaneLength, n: np.ndarray, basis: np.ndarray,
                 delta: np.ndarray, info: np.ndarray, var: float, x1: np.ndarray,
                 x2: np.ndarray, R: np.ndarray, t: np.ndarray, thr: np.ndarray,
-                rounds: int = 2) -> tuple[PlaneLength, np.ndarray]:
+                rounds: int = 2, frac: np.ndarray | None = None
+                ) -> tuple[PlaneLength, np.ndarray]:
         """The window's length along `t` with its normal pitched by what its own road points
         say (`delta`, `info`, `var` at `n`, from `normal_information`), within
         `road_tilt_deg` of `n`: the road ahead need not run along the direction of travel
         the essential matrix gives (a slope that changes, that direction's own error).
-        Returns the length and the normal used; `est` and `n` where the points cannot say."""
+        Returns the length and the normal used; `est` and `n` where the points cannot say.
+        `frac`: the share of the window each point spans (`plane.point_motions`)."""
         sigma = math.radians(self.pcfg.road_tilt_deg)
         best, n_used, d_n = est, n, delta
         for k in range(rounds):
@@ -377,14 +386,14 @@ class RoadPlaneScale:
             n_new /= np.linalg.norm(n_new)
             trial = robust_length(x1, x2, R, t, n_new, self.h, self.f, thr,
                                   min_inliers=self.pcfg.min_inliers,
-                                  allow_reverse=self.cfg.allow_reverse)
+                                  allow_reverse=self.cfg.allow_reverse, frac=frac)
             if not trial.ok:
                 break
             best, n_used = trial, n_new
             if k + 1 < rounds:  # what the points say, again relative to n (the prior's centre)
-                d_new, info, var = normal_information(x1[trial.mask], x2[trial.mask], R,
-                                                      trial.length * t, n_new, self.h,
-                                                      self.f, basis, free=t)
+                d_new, info, var = normal_information(
+                    x1[trial.mask], x2[trial.mask], R, trial.length * t, n_new, self.h, self.f,
+                    basis, free=t, frac=None if frac is None else frac[trial.mask])
                 d_n = d_new + np.array([pitch, 0.0])
         return best, n_used
 
@@ -419,24 +428,27 @@ class RoadPlaneScale:
     def _road_points(self, road: RoadCorrespondences, vo_start: np.ndarray,
                      vo_end: np.ndarray, n: np.ndarray, R: np.ndarray, t: np.ndarray,
                      curvature: float = 0.0
-                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-        """Normalised (M, 3) points at the window's start and end that are in the corridor
-        and have texture along their motion, and the extra road points' start pixels among
-        them (for the still mask; the VO's features are not voted on)."""
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """Normalised (M, 3) points at the window's start and end (or where each was last
+        seen) that are in the corridor and have texture along their motion, the extra road
+        points' start pixels among them (for the still mask; the VO's features are not voted
+        on), and the share of the window each spans (M,), None when all span it whole."""
         p = self.pcfg
-        parts0, parts1, tensors, xy = [], [], [], None
+        parts0, parts1, tensors, fracs, xy = [], [], [], [], None
         if len(road.start):
             parts0.append(self.camera.undistort_points(road.start))
             parts1.append(self.camera.undistort_points(road.end))
             tensors.append(road.tensor)
+            fracs.append(road.fraction)
             xy = np.asarray(road.start, dtype=np.float64)
         if p.vo_features and len(vo_start):
             keep = self.still.outside(vo_start)
             parts0.append(np.asarray(vo_start, dtype=np.float64)[keep])
             parts1.append(np.asarray(vo_end, dtype=np.float64)[keep])
             tensors.append(road.vo_tensor[keep])
+            fracs.append(np.ones(int(keep.sum())))
         if not parts0:
-            return np.zeros((0, 3)), np.zeros((0, 3)), None
+            return np.zeros((0, 3)), np.zeros((0, 3)), None, None
         P0, P1 = np.vstack(parts0), np.vstack(parts1)
         x1 = np.c_[P0, np.ones(len(P0))] @ self.Kinv.T
         x2 = np.c_[P1, np.ones(len(P1))] @ self.Kinv.T
@@ -451,7 +463,8 @@ class RoadPlaneScale:
             keep &= texture_along(np.vstack(tensors), along) >= p.min_texture_along
         if xy is not None:
             xy = xy[keep[: len(xy)]]
-        return x1[keep], x2[keep], xy
+        frac = np.concatenate(fracs)[keep]
+        return x1[keep], x2[keep], xy, None if np.all(frac == 1.0) else frac
 
     def _update_region(self, n: np.ndarray) -> None:
         """Where new road points are taken: the corridor for normal `n` (camera frame), minus

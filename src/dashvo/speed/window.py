@@ -24,14 +24,17 @@ class WindowFlag(StrEnum):
 
 @dataclass(frozen=True)
 class RoadCorrespondences:
-    """The extra road points of one window: pixel positions (distorted) at its first and last
-    frame, (M, 2) each, and their structure tensors (M, 3); the structure tensors (N, 3) of the
-    VO's features at the window's last frame."""
+    """The extra road points of one window: pixel positions (distorted) at its first frame
+    and at the last frame each was followed to, (M, 2) each, their structure tensors (M, 3)
+    and the share of the window each spans (M,) (1: to its end; less: lost before, see
+    `plane.point_motions`); the structure tensors (N, 3) of the VO's features at the window's
+    last frame."""
 
     start: np.ndarray
     end: np.ndarray
     tensor: np.ndarray
     vo_tensor: np.ndarray
+    fraction: np.ndarray
 
 
 @dataclass(frozen=True)
