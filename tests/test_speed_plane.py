@@ -92,7 +92,7 @@ def test_points_off_the_road_do_not_move_the_length():
 
 def test_point_motions_split_the_window_evenly():
     R, t = _motion()
-    Rs, M = point_motions(R, np.array([1.0, 0.5, 0.25]))
+    Rs, M = point_motions(R, np.array([1.0, 0.5, 0.25]))  # rotations, translation maps
     np.testing.assert_allclose(Rs[0], R, atol=1e-15)
     np.testing.assert_allclose(M[0], np.eye(3), atol=1e-12)
     np.testing.assert_allclose(Rs[1] @ Rs[1], R, atol=1e-12)
@@ -113,17 +113,18 @@ def test_points_lost_within_the_window_measure_it_over_their_share():
     X = np.c_[rng.uniform(-4, 4, count), np.zeros(count), rng.uniform(4.0, 30.0, count)]
     X[:, 1] = (h - n[0] * X[:, 0] - n[2] * X[:, 2]) / n[1]
     frac = rng.choice([1 / 3, 2 / 3, 1.0], count)
-    Rs, M = point_motions(R, frac)
+    motions = point_motions(R, frac)
+    Rs, M = motions
     X2 = np.einsum("nij,nj->ni", Rs, X) + lam * (M @ t)
     x1, x2 = X / X[:, 2:3], X2 / X2[:, 2:3]
-    est = robust_length(x1, x2, R, t, n, h, F, frac=frac)
+    est = robust_length(x1, x2, R, t, n, h, F, motions=motions)
     assert est.length == pytest.approx(lam, rel=1e-6) and est.inliers == count
     whole = robust_length(x1, x2, R, t, n, h, F)
     assert not whole.ok or whole.length < 0.9 * lam or whole.inliers < 0.5 * count
-    tr = robust_translation(x1, x2, R, n, h, F, frac=frac)
+    tr = robust_translation(x1, x2, R, n, h, F, motions=motions)
     np.testing.assert_allclose(tr.T, lam * t, rtol=1e-6, atol=1e-9)
     delta, info, _ = normal_information(x1, x2, R, lam * t, n, h, F, tangent_basis(n),
-                                        free=t, frac=frac)
+                                        free=t, motions=motions)
     assert np.abs(delta).max() < 1e-6 and np.all(np.linalg.eigvalsh(info) > 0)
 
 

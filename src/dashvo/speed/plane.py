@@ -15,16 +15,17 @@ thresholds in pixels (`f`: focal length in pixels turns normalised units into pi
 A road point that was lost before the window's end gives its last position, reached a share
 `frac` (N,) of the way through the window (1: tracked to the end). Within a window the camera
 is taken to move at constant velocity along a straight line and to turn at a constant rate:
-at share `s` its rotation is `R^s` and its translation `s R^s R^T T` (`point_motions`), so
-such a point's two equations stay linear in the window's `lam` (or `T`). Without `frac`
-every point spans the window and the arithmetic is that of the whole-window form.
+at share `s` its rotation is `R^s` and its translation `s R^s R^T T` (`point_motions`, made
+once per window and passed as `motions`), so such a point's two equations stay linear in the
+window's `lam` (or `T`). Without `motions` every point spans the window and the arithmetic is
+that of the whole-window form.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TypeVar
+from typing import NamedTuple, TypeVar
 
 import numpy as np
 
@@ -70,36 +71,46 @@ def plane_points(x1: np.ndarray, n: np.ndarray, h: float) -> np.ndarray:
     return X
 
 
-def point_motions(R: np.ndarray, frac: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per point, the motion from the window's first camera to where it was last seen, a
-    share `frac` (N,) in (0, 1] of the way: rotations `R^s` (N, 3, 3), and maps `M` (N, 3, 3)
-    taking the window's translation `T` (`X2 = R X1 + T`) to the point's, `s R^s R^T T` (the
-    camera's centre moves the share `s` of its way along a straight line)."""
+class PointMotions(NamedTuple):
+    """Per point, the motion from a window's first camera to where the point was last seen:
+    rotations `R^s` (N, 3, 3) and maps (N, 3, 3) taking the window's translation `T` (`X2 =
+    R X1 + T`) to the point's, `s R^s R^T T` (see `point_motions`)."""
+
+    rotations: np.ndarray
+    maps: np.ndarray
+
+    def subset(self, keep: np.ndarray | slice) -> PointMotions:
+        """The motions of the points `keep` selects (a mask, indices or a slice)."""
+        return PointMotions(self.rotations[keep], self.maps[keep])
+
+
+def point_motions(R: np.ndarray, frac: np.ndarray) -> PointMotions:
+    """The motions of points followed a share `frac` (N,) in (0, 1] of a window whose
+    rotation is `R` (3, 3): `R^s`, and `s R^s R^T` for the translation (the camera's centre
+    moves the share `s` of its way along a straight line)."""
     frac = np.asarray(frac, dtype=np.float64)
     rv = rot_to_rotvec(R)
     Rs = np.empty((len(frac), 3, 3))
     for s in np.unique(frac):  # a window's shares are few: whole frames of it
         Rs[frac == s] = R if s == 1.0 else rotvec_to_rot(s * rv)
-    M = frac[:, None, None] * (Rs @ R.T)
-    return Rs, M
+    return PointMotions(Rs, frac[:, None, None] * (Rs @ R.T))
 
 
-def _rotate(X: np.ndarray, R: np.ndarray, Rs: np.ndarray | None) -> np.ndarray:
-    """`R X` (N, 3) for every point, or each point's own `Rs` (N, 3, 3) when given."""
-    return X @ R.T if Rs is None else np.einsum("nij,nj->ni", Rs, X)
+def _rotate(X: np.ndarray, R: np.ndarray, motions: PointMotions | None) -> np.ndarray:
+    """`R X` (N, 3) for every point, or each point's own rotation of `motions`."""
+    return X @ R.T if motions is None else np.einsum("nij,nj->ni", motions.rotations, X)
 
 
-def _translate(T: np.ndarray, M: np.ndarray | None) -> np.ndarray:
+def _translate(T: np.ndarray, motions: PointMotions | None) -> np.ndarray:
     """The window's translation `T` (3,) as each point sees it: `T`, or `M T` (N, 3)."""
-    return T if M is None else M @ T
+    return T if motions is None else motions.maps @ T
 
 
 def moved_road_points(x1: np.ndarray, n: np.ndarray, h: float, R: np.ndarray, T: np.ndarray,
-                      frac: np.ndarray | None = None) -> np.ndarray:
+                      motions: PointMotions | None = None) -> np.ndarray:
     """(N, 3) road points behind `x1` (N, 3) in the camera where each was last seen: `R X1 +
-    T`, or each point's share `frac` (N,) of that motion (`point_motions`)."""
-    Rs, M = point_motions(R, frac) if frac is not None else (None, None)
-    return _rotate(plane_points(x1, n, h), R, Rs) + _translate(np.asarray(T, float), M)
+    T`, or each point's share of that motion (`point_motions`)."""
+    return _rotate(plane_points(x1, n, h), R, motions) + _translate(np.asarray(T, float), motions)
 
 
 def ground_axes(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -236,7 +247,8 @@ def no_length(points: int) -> PlaneLength:
 def robust_length(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, t: np.ndarray,
                   n: np.ndarray, h: float, f: float, threshold_px: float | np.ndarray = 1.0,
                   max_length: float = math.inf, min_inliers: int = 3,
-                  allow_reverse: bool = False, frac: np.ndarray | None = None) -> PlaneLength:
+                  allow_reverse: bool = False,
+                  motions: PointMotions | None = None) -> PlaneLength:
     """The window's length over all road candidates: MSAC over the per-point lengths (each
     a hypothesis; cost = sum of squared pixel residuals capped at the threshold), then
     Tukey-weighted least squares on the reprojection error. Points that are not on the road
@@ -244,14 +256,13 @@ def robust_length(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, t: np.ndarray,
     whose image motion is largest per metre, weigh the most. A hypothesis needs at least
     `min_inliers` points within the threshold. `threshold_px` may be one per point (N,): the
     tracking error allowed grows with how far a point moved; residuals count in units of it.
-    `frac` (N,): the share of the window each point spans (see the module's docstring)."""
+    `motions`: each point's share of the window's motion (see the module's docstring)."""
     N = len(x1)
     if N < min_inliers:
         return no_length(N)
     thr = np.broadcast_to(np.asarray(threshold_px, dtype=np.float64), (N,))
-    Rs, M = point_motions(R, frac) if frac is not None else (None, None)
-    P = _rotate(plane_points(x1, n, h), R, Rs)
-    t = _translate(t, M)  # each point's translation per unit of the window's length
+    P = _rotate(plane_points(x1, n, h), R, motions)
+    t = _translate(t, motions)  # each point's translation per unit of the window's length
     tz = np.broadcast_to(t[..., 2], (N,))
     a, b = _length_equations(P, x2, t)
     lam_i = _per_point_lengths(a, b)
@@ -305,7 +316,7 @@ def robust_length(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, t: np.ndarray,
 def normal_information(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, T: np.ndarray,
                        n: np.ndarray, h: float, f: float, basis: np.ndarray,
                        free: np.ndarray | None = None, step: float = 1e-4,
-                       frac: np.ndarray | None = None
+                       motions: PointMotions | None = None
                        ) -> tuple[np.ndarray, np.ndarray, float]:
     """What one window's road points say about the normal, with the motion left free.
 
@@ -315,10 +326,9 @@ def normal_information(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, T: np.ndar
     frees only the length). Linearises the pixel residuals in (tilt_1, tilt_2, T moves) and
     eliminates the moves (Schur complement). Returns (delta (2,), information (2, 2) in
     1/rad^2, residual variance px^2): `n + basis @ delta` explains the points best, with
-    covariance `var * inv(information)`. `frac` (N,): as in `robust_length`."""
+    covariance `var * inv(information)`. `motions`: as in `robust_length`."""
     T = np.asarray(T, dtype=np.float64)
     free = np.eye(3) if free is None else np.asarray(free, dtype=np.float64).reshape(3, -1)
-    motions = point_motions(R, frac) if frac is not None else (None, None)
     base = _stacked_residuals(x1, x2, R, T, n, h, f, motions)
     cols = []
     for k in range(2):
@@ -388,12 +398,10 @@ def _length_equations(P: np.ndarray, x2: np.ndarray, t: np.ndarray
 
 def _stacked_residuals(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, T: np.ndarray,
                        n: np.ndarray, h: float, f: float,
-                       motions: tuple[np.ndarray | None, np.ndarray | None] = (None, None)
-                       ) -> np.ndarray:
+                       motions: PointMotions | None = None) -> np.ndarray:
     """(2N,) signed pixel residuals (x then y) of the correspondences for translation T;
-    `motions`: each point's (rotation, translation map) of `point_motions`, or none."""
-    Rs, M = motions
-    Q = _rotate(plane_points(x1, n, h), R, Rs) + _translate(T, M)
+    `motions`: as in `robust_length`."""
+    Q = moved_road_points(x1, n, h, R, T, motions)
     with np.errstate(divide="ignore", invalid="ignore"):
         d = (x2[:, :2] - Q[:, :2] / Q[:, 2:3]) * f
     return d.T.ravel()
@@ -445,31 +453,31 @@ def travel_on_road(T: np.ndarray, R: np.ndarray, n: np.ndarray, max_tilt_deg: fl
 def robust_translation(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, n: np.ndarray,
                        h: float, f: float, threshold_px: float | np.ndarray = 1.0,
                        min_inliers: int = 5, iterations: int = 64,
-                       seed: int = 0, frac: np.ndarray | None = None) -> PlaneTranslation:
+                       seed: int = 0, motions: PointMotions | None = None
+                       ) -> PlaneTranslation:
     """The translation of a window whose rotation `R` is known, from road points alone: each
     road point lies at `X1 = x1 h / (n . x1)`, and `x2 x (R X1 + T) = 0` is linear in `T`.
     MSAC over pairs of points, then Tukey-weighted least squares on the reprojection error.
     For windows whose direction of travel the essential matrix could not tell (a sideways
-    answer, too little baseline). Thresholds and `frac` as in `robust_length`."""
+    answer, too little baseline). Thresholds and `motions` as in `robust_length`."""
     N = len(x1)
     fail = PlaneTranslation(np.full(3, np.nan), 0, N, math.nan, np.zeros(N, bool),
                             np.full((3, 3), np.inf))
     if N < max(min_inliers, 2):
         return fail
     thr = np.broadcast_to(np.asarray(threshold_px, dtype=np.float64), (N,))
-    Rs, M = point_motions(R, frac) if frac is not None else (None, None)
-    P = _rotate(plane_points(x1, n, h), R, Rs)
+    P = _rotate(plane_points(x1, n, h), R, motions)
     A, b = _translation_equations(P, x2)
-    if M is not None:  # each point's rows act on its own share of T: A_i M_i
-        A = (A.reshape(N, 2, 3) @ M).reshape(2 * N, 3)
+    if motions is not None:  # each point's rows act on its own share of T: A_i M_i
+        A = (A.reshape(N, 2, 3) @ motions.maps).reshape(2 * N, 3)
     rng = np.random.default_rng(seed)
 
     def depth(T: np.ndarray) -> np.ndarray:
         """(N,) depth of each moved point in the camera where it was last seen."""
-        return P[:, 2] + _translate(T, M)[..., 2]
+        return P[:, 2] + _translate(T, motions)[..., 2]
 
     def residuals(T: np.ndarray) -> np.ndarray:
-        Q = P + _translate(T, M)
+        Q = P + _translate(T, motions)
         with np.errstate(divide="ignore", invalid="ignore"):
             r = np.linalg.norm(x2[:, :2] - Q[:, :2] / Q[:, 2:3], axis=1) * f
         return np.where(Q[:, 2] > 0, r, np.inf)
@@ -487,8 +495,8 @@ def robust_translation(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, n: np.ndar
     if not good.any():
         return fail
     Ts = np.linalg.solve(AtA[good], Atb[good][..., None])[..., 0]  # (K', 3)
-    r = _projection_distances(P, x2, Ts if M is None else np.einsum("nij,kj->kni", M, Ts),
-                              f, np.inf)
+    moves = Ts if motions is None else np.einsum("nij,kj->kni", motions.maps, Ts)
+    r = _projection_distances(P, x2, moves, f, np.inf)
     cost = (np.minimum(r / thr, 1.0) ** 2).sum(axis=1)
     best = Ts[int(np.argmin(cost))]
     T = best

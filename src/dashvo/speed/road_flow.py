@@ -109,9 +109,7 @@ class RoadFlow:
         fracs = [np.ones(len(self.pts))]
         times = np.asarray(self._times)
         span = times[-1] - times[0] if len(times) > 1 else 0.0
-        for start, end, age, tensor in self._lost:
-            if span <= 0:
-                break
+        for start, end, age, tensor in self._lost if span > 0 else []:
             starts.append(start)
             ends.append(end)
             tensors.append(tensor)

@@ -34,6 +34,7 @@ from dashvo.speed.normal_filter import GroundNormalFilter
 from dashvo.speed.plane import (
     PlaneLength,
     PlaneTranslation,
+    PointMotions,
     corridor_mask,
     corridor_polygon,
     ground_normal,
@@ -43,6 +44,7 @@ from dashvo.speed.plane import (
     normal_information,
     normal_perpendicular_to,
     path_offset,
+    point_motions,
     robust_length,
     robust_translation,
     tangent_basis,
@@ -175,17 +177,19 @@ class RoadPlaneScale:
         moved_px = np.linalg.norm((x2[:, :2] - x1[:, :2]) * self.f, axis=1)
         moving = moved_px >= p.min_motion_px
         x1m, x2m = x1[moving], x2[moving]
-        fm = None if frac is None else frac[moving]
+        # each point's share of the window's motion, made once for the window's fits
+        all_motions = None if frac is None else point_motions(R, frac)
+        fm = None if all_motions is None else all_motions.subset(moving)
         thr = p.threshold_px + p.threshold_share * moved_px[moving]
         est: PlaneLength | PlaneTranslation
         est = robust_length(x1m, x2m, R, t, n, self.h, self.f, thr,
                             min_inliers=p.min_inliers, allow_reverse=self.cfg.allow_reverse,
-                            frac=fm) \
+                            motions=fm) \
             if known else no_length(len(x1m))
         length, sigma0, T, free = est.length, est.sigma, est.length * t, t
         if not by_direction or p.length == "auto":
             tr = robust_translation(x1m, x2m, R, n_prior, self.h, self.f, thr,
-                                    min_inliers=p.min_inliers, frac=fm)
+                                    min_inliers=p.min_inliers, motions=fm)
             # the road's own translation replaces the essential matrix's direction where the
             # two disagree (a rotation-dominated window at low speed), if it is a motion
             # along the road: forward, and no further out of the road's plane than that
@@ -208,12 +212,12 @@ class RoadPlaneScale:
         basis = tangent_basis(n)
         delta, info, var = normal_information(inl1, inl2, R, T, n, self.h, self.f, basis,
                                               free=free,
-                                              frac=None if fm is None else fm[est.mask])
+                                              motions=None if fm is None else fm.subset(est.mask))
         n_obs = n + basis @ delta
         normal_obs = (n_obs / np.linalg.norm(n_obs), basis, info, var)
         if isinstance(est, PlaneLength) and p.road_tilt_deg > 0:
             est, n = self._tilted(est, n, basis, delta, info, var, x1m, x2m, R, t, thr,
-                                  frac=fm)
+                                  motions=fm)
             length, sigma0, T = est.length, est.sigma, est.length * t
             pitch_deg, roll_deg = (math.degrees(a) for a in normal_angles(n))
         sigma = math.hypot(sigma0, self.cfg.fusion.min_sigma * abs(length))
@@ -223,7 +227,8 @@ class RoadPlaneScale:
             # where the road moved by more than a few px, points that stayed put are on
             # something that moves with the camera
             k = len(xy)
-            Q = moved_road_points(x1[:k], n, self.h, R, T, None if frac is None else frac[:k])
+            Q = moved_road_points(x1[:k], n, self.h, R, T,
+                                  None if all_motions is None else all_motions.subset(slice(k)))
             with np.errstate(divide="ignore", invalid="ignore"):
                 dest = Q[:, :2] / Q[:, 2:3]
                 predicted = np.linalg.norm((x1[:k, :2] - dest) * self.f, axis=1)
@@ -370,14 +375,14 @@ class RoadPlaneScale:
     def _tilted(self, est: PlaneLength, n: np.ndarray, basis: np.ndarray,
                 delta: np.ndarray, info: np.ndarray, var: float, x1: np.ndarray,
                 x2: np.ndarray, R: np.ndarray, t: np.ndarray, thr: np.ndarray,
-                rounds: int = 2, frac: np.ndarray | None = None
+                rounds: int = 2, motions: PointMotions | None = None
                 ) -> tuple[PlaneLength, np.ndarray]:
         """The window's length along `t` with its normal pitched by what its own road points
         say (`delta`, `info`, `var` at `n`, from `normal_information`), within
         `road_tilt_deg` of `n`: the road ahead need not run along the direction of travel
         the essential matrix gives (a slope that changes, that direction's own error).
         Returns the length and the normal used; `est` and `n` where the points cannot say.
-        `frac`: the share of the window each point spans (`plane.point_motions`)."""
+        `motions`: each point's share of the window's motion (`plane.point_motions`)."""
         sigma = math.radians(self.pcfg.road_tilt_deg)
         best, n_used, d_n = est, n, delta
         for k in range(rounds):
@@ -386,14 +391,14 @@ class RoadPlaneScale:
             n_new /= np.linalg.norm(n_new)
             trial = robust_length(x1, x2, R, t, n_new, self.h, self.f, thr,
                                   min_inliers=self.pcfg.min_inliers,
-                                  allow_reverse=self.cfg.allow_reverse, frac=frac)
+                                  allow_reverse=self.cfg.allow_reverse, motions=motions)
             if not trial.ok:
                 break
             best, n_used = trial, n_new
             if k + 1 < rounds:  # what the points say, again relative to n (the prior's centre)
                 d_new, info, var = normal_information(
                     x1[trial.mask], x2[trial.mask], R, trial.length * t, n_new, self.h, self.f,
-                    basis, free=t, frac=None if frac is None else frac[trial.mask])
+                    basis, free=t, motions=None if motions is None else motions.subset(trial.mask))
                 d_n = d_new + np.array([pitch, 0.0])
         return best, n_used
 
