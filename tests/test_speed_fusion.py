@@ -107,3 +107,19 @@ def test_lengths_that_jump_from_window_to_window_are_called_erratic():
     _feed(jumpy, t, np.abs(20 + np.cumsum(rng.normal(0, 3.0, len(t)))), np.full(len(t), 0.2))
     assert jumpy.smoothed().erratic
     assert not jumpy.smoothed(fit=False).erratic  # nothing fitted, nothing to say
+
+
+def test_a_start_on_bad_windows_is_mended_by_the_pass_from_the_other_end():
+    """Two windows that agree on a few m/s open the run (the own hood's points, before they
+    are seen to stand still), then 60 at 24 m/s: the causal filter keeps its start and
+    rejects the good windows until three agree; the smoother takes the pass from the far end,
+    which starts on the good windows and rejects the two."""
+    rng = np.random.default_rng(4)
+    t = np.arange(0, 9.3, 0.15)
+    z = 24.0 + rng.normal(0, 0.4, len(t))
+    z[:2] = [0.9, 2.1]
+    f = SpeedFilter(accel_noise=1.5)
+    out = _feed(f, t, z, np.full(len(t), 0.4))
+    assert out[2].rejected and out[3].rejected  # the failure it mends
+    sm = f.smoothed()
+    assert np.abs(sm.speeds - 24.0).max() < 1.0

@@ -27,6 +27,8 @@ import numpy as np
 _OUTLIER_SHARE = 0.05  # prior share of outliers in the likelihood of the noise fit
 _Q_FACTORS = (1 / 64, 1 / 16, 1 / 4, 1.0, 4.0)  # speed changes tried, times the configured one
 _R_FACTORS = (1.0, 2.0, 4.0, 8.0, 16.0, 32.0)  # measurement variance scales tried
+# log-likelihood by which the backward pass must beat the forward one (an outlier costs ~8)
+_BACKWARD_MARGIN = 3.0
 
 
 @dataclass(frozen=True)
@@ -113,8 +115,17 @@ class SpeedFilter:
                     ll = _forward(t, z, s, self.q * qf, rf, self.gate, self.reset_after)[1]
                     if ll > best:
                         best, q, r = ll, self.q * qf, rf
-        rows, _ = _forward(t, z, s, q, r, self.gate, self.reset_after)
+        rows, ll = _forward(t, z, s, q, r, self.gate, self.reset_after)
         vs, ps = _rts(rows)
+        # A pass keeps what it starts on and rejects what disagrees until `reset_after`
+        # measurements agree: begun on a few bad windows (the hood's points before they are
+        # seen to stand still), it rejects the good ones after them. The same pass run
+        # backwards starts on the other end; the speed is a random walk either way, so the
+        # smoothed speeds of the likelier pass stand.
+        rows_b, ll_b = _forward(t[-1] - t[::-1], z[::-1], s[::-1], q, r, self.gate,
+                                self.reset_after)
+        if ll_b > ll + _BACKWARD_MARGIN:
+            vs, ps = (a[::-1] for a in _rts(rows_b))
         if not self.allow_reverse:
             vs = np.maximum(vs, 0.0)
         erratic = fit and q >= self.q * _Q_FACTORS[-1]
