@@ -37,6 +37,8 @@ def test_toml_overrides_and_round_trip(tmp_path):
     ("[motion]\nbucket_max = 0\n", "bucket_max"),
     ("[motion]\nseed = -1\n", "motion.seed"),
     ("[gps_fusion]\nscale_prior = 'sure'\n", "gps_fusion.scale_prior"),
+    ("[speed.plane]\nlk_retry = 'always'\n", "speed.plane.lk_retry"),
+    ("[speed.plane]\nhypothesis_motion_px = -1\n", "speed.plane.hypothesis_motion_px"),
     ("[motion\n", "not valid TOML"),
 ])
 def test_bad_config_files(tmp_path, text, message):

@@ -202,8 +202,9 @@ def _hooded_copy(src, dst, hood_share=0.2, seed=0):
         im = cv2.imread(str(f), cv2.IMREAD_GRAYSCALE)
         im[mask] = hood[mask]
         cv2.imwrite(str(dst / "image_0" / f.name), im)
-    for name in ("calib.txt", "poses.txt"):
-        shutil.copy(src / name, dst / name)
+    for name in ("calib.txt", "poses.txt", "times.txt"):
+        if (src / name).exists():
+            shutil.copy(src / name, dst / name)
 
 
 def test_the_own_hood_is_not_measured_as_road(data_dir, tmp_path):
@@ -211,8 +212,8 @@ def test_the_own_hood_is_not_measured_as_road(data_dir, tmp_path):
     still while the road flows are found and left out, and the length stays the road's
     (+1.1 %; +0.3 % without the hood). The still mask is the second guard: with it off, the
     road points' prediction from the road's motion and the robust fit leave the hood's points
-    out as well (+1.1 %; before that prediction the hood pulled the path 31 % short). A hood
-    over 30 % of the frame leaves too little road: the next test."""
+    out as well (+1.1 %; before that prediction the hood pulled the path 31 % short). Larger
+    hoods: the next test."""
     seq = tmp_path / "hooded"
     _hooded_copy(data_dir / "kitti/snippet_a", seq)
     s = _run(tmp_path / "a", seq, "--camera-height", KITTI_HEIGHT)
@@ -225,13 +226,22 @@ def test_the_own_hood_is_not_measured_as_road(data_dir, tmp_path):
     assert abs(s2["speed"]["vs_ground_truth"]["path_length_error"]) < 0.07
 
 
-def test_a_hood_over_a_third_of_the_frame_is_warned_about(data_dir, tmp_path, capsys):
-    """With a hood over 30 % of snippet_a only the far road is left (6 inliers a window) and
-    the path reads about -60 %: the run cannot measure it better, but it must say so."""
+def test_a_hood_over_a_third_of_the_frame_is_measured_and_more_is_warned_about(data_dir,
+                                                                              tmp_path,
+                                                                              capsys):
+    """With a hood over 30 % of snippet_a the path stays within 3 % (+1.3 %: its points are
+    seen to stand still, let go and left out; before they were, it read -10.8 % and warned).
+    Over 40 % only the far road is left and the path reads about -20 %: the run cannot
+    measure it better, but it must say so."""
     seq = tmp_path / "big-hood"
     _hooded_copy(data_dir / "kitti/snippet_a", seq, hood_share=0.3)
-    capsys.readouterr()
     s = _run(tmp_path / "a", seq, "--camera-height", KITTI_HEIGHT)
+    assert abs(s["speed"]["vs_ground_truth"]["path_length_error"]) < 0.03
+    assert not s["warnings"]
+    seq = tmp_path / "bigger-hood"
+    _hooded_copy(data_dir / "kitti/snippet_a", seq, hood_share=0.4)
+    capsys.readouterr()
+    s = _run(tmp_path / "b", seq, "--camera-height", KITTI_HEIGHT)
     assert any("road measurement is poor" in w for w in s["warnings"])
     assert "road measurement is poor" in capsys.readouterr().err
 
@@ -281,23 +291,71 @@ def test_synthetic_drive_with_pitch_bumps_keeps_its_scale(tmp_path):
     assert not math.isnan(s["speed"]["camera_pitch_deg_median"])
 
 
-def test_synthetic_highway_drive_is_measured_through_short_lived_road_points(tmp_path):
-    """`dashvo synth --speed-scale 2.5 --fps 20`: 24 m/s, 1.2 m a frame, a window of three
-    frames. Most road points last a frame or two, few the whole window: lost points measure
-    the window over the share they were followed (`speed.plane.partial_tracks`, the default),
-    and the path stays within 3 %. Without them (measured: 5 road points a window, the road
-    in 11 of 67 windows) the run warns that the scale is uncertain."""
-    seq = tmp_path / "highway"
+@pytest.fixture(scope="module")
+def highway(tmp_path_factory):
+    """`dashvo synth --speed-scale 2.5 --fps 20 --seed 2`: 10 s at 24 m/s, 1.2 m a frame."""
+    seq = tmp_path_factory.mktemp("synth") / "highway"
     assert main(["synth", "--out", str(seq), "--duration", "10", "--fps", "20",
                  "--speed-scale", "2.5", "--seed", "2", "--quiet"]) == 0
-    s = _run(tmp_path / "o", seq, "--camera-height", 1.5)
+    return seq
+
+
+def test_synthetic_highway_drive_is_measured_through_short_lived_road_points(highway,
+                                                                             tmp_path):
+    """The synthetic highway: a window of three frames. Most road points last a frame or
+    two, few the whole window: lost points measure the window over the share they were
+    followed (`speed.plane.partial_tracks`, the default), and the path stays within 3 %.
+    Without them (measured: 5 road points a window, the road in 11 of 67 windows) the run
+    warns that the scale is uncertain. (Lucas-Kanade's retry on the warped frame is off here,
+    to see the partial tracks alone: the next test.)"""
+    seq = highway
+    plain = tmp_path / "plain.toml"
+    plain.write_text('[speed.plane]\nlk_retry = "off"\n')
+    s = _run(tmp_path / "o", seq, "--camera-height", 1.5, "--config", plain)
     assert abs(s["speed"]["vs_ground_truth"]["path_length_error"]) < 0.03
     assert not any("measured in only" in w for w in s["warnings"])
     cfg = tmp_path / "whole.toml"
-    cfg.write_text("[speed.plane]\npartial_tracks = false\n")
+    cfg.write_text('[speed.plane]\npartial_tracks = false\nlk_retry = "off"\n')
     whole = _run(tmp_path / "w", seq, "--camera-height", 1.5, "--config", cfg)
     assert whole["speed"]["median_road_points"] < 0.7 * s["speed"]["median_road_points"]
     assert any("measured in only" in w for w in whole["warnings"])
+
+
+def test_road_points_lost_at_highway_speed_are_looked_for_on_the_warped_frame(tmp_path):
+    """A 640x480 highway (`dashvo synth --speed-scale 2.5 --fps 20 --height 480 --seed 4`):
+    with Lucas-Kanade's shifted window alone the road has a length in 8 of 67 windows and
+    the path reads -4.4 %; the default (`lk_retry = "auto"`) sees the windows fail, looks
+    for the points it loses again on the frame warped by the road's predicted motion, and
+    measures 58 windows, the path within 3 % (+1.2 %; other synthetic highways, README:
+    640x360 seeds 1-3 -0.3, +3.8, +0.2 %, 640x480 seed 5 +0.9 %)."""
+    seq = tmp_path / "highway480"
+    assert main(["synth", "--out", str(seq), "--duration", "10", "--fps", "20", "--height",
+                 "480", "--speed-scale", "2.5", "--seed", "4", "--quiet"]) == 0
+    s = _run(tmp_path / "o", seq, "--camera-height", 1.5)
+    assert abs(s["speed"]["vs_ground_truth"]["path_length_error"]) < 0.03
+    plain = tmp_path / "plain.toml"
+    plain.write_text('[speed.plane]\nlk_retry = "off"\n')
+    off = _run(tmp_path / "p", seq, "--camera-height", 1.5, "--config", plain)
+    assert s["speed"]["window_flags"]["ok"] > 3 * off["speed"]["window_flags"].get("ok", 0)
+
+
+def test_the_own_hood_at_highway_speed_is_not_measured_as_road(highway, tmp_path):
+    """The synthetic highway with the still hood over its bottom fifth: 24 m/s, so the road
+    points flow out of the frame within a frame or two while the hood's stay. They are seen
+    to stand still (followed for over a second without moving, no length needed), let go
+    and left out of the road; lengths are chosen by the points that moved, and the smoother
+    mends the first windows. Path within 3 % (+2.4 %; seeds 1 and 3: -0.8, -0.5 %; before:
+    -93 %, the hood's points agreeing on a length near zero). With the still mask off the
+    hood's points stay and the path reads far short."""
+    seq = tmp_path / "hooded"
+    _hooded_copy(highway, seq)
+    s = _run(tmp_path / "a", seq, "--camera-height", 1.5)
+    assert s["speed"]["still_cells"] > 40
+    assert abs(s["speed"]["vs_ground_truth"]["path_length_error"]) < 0.03
+    cfg = tmp_path / "nostill.toml"
+    cfg.write_text("[speed.plane]\nstill_mask = false\n")
+    off = _run(tmp_path / "b", seq, "--camera-height", 1.5, "--config", cfg)
+    assert off["speed"]["vs_ground_truth"]["path_length_error"] < -0.3
 
 
 def test_threads_give_the_same_run_as_one(data_dir):

@@ -3,6 +3,7 @@ answers."""
 
 import math
 
+import cv2
 import numpy as np
 import pytest
 
@@ -22,7 +23,7 @@ from dashvo.speed.plane import (
     tilted_pitch,
 )
 from dashvo.speed.road_scale import RoadPlaneScale
-from dashvo.speed.window import RoadCorrespondences, WindowPrior
+from dashvo.speed.window import RoadCorrespondences, WindowFlag, WindowPrior, WindowScale
 from dashvo.trajectory.poses import rotvec_to_rot
 
 F = 700.0  # px
@@ -353,3 +354,107 @@ def test_projection_distances_are_the_stacked_forms_bit_for_bit():
         assert np.array_equal(got, ref, equal_nan=True)
         assert np.array_equal(got[:, 5], np.full(64, behind), equal_nan=True)  # off the road
         assert np.array_equal(got[:8], np.full((8, 90), behind), equal_nan=True)
+
+
+def _held_window(scale, t0, t1, xy, taken):
+    """A window whose only road points (K, 2) px have not moved since `taken` (s)."""
+    n = ground_normal(math.radians(1.0))
+    c = np.cross(np.array([1.0, 0.0, 0.0]), n)
+    pts = np.asarray(xy, np.float32)
+    road = RoadCorrespondences(pts, pts.copy(), np.ones((len(pts), 3), np.float32),
+                               np.zeros((0, 3), np.float32), np.ones(len(pts)),
+                               pts.copy(), np.full(len(pts), taken))
+    empty = np.zeros((0, 2))
+    prior = WindowPrior(n, np.eye(3))
+    return scale.measure(np.eye(3), c, True, False, road, empty, empty, prior, t0, t1), prior
+
+
+def test_points_held_still_on_the_near_road_are_left_out_without_a_length():
+    """A hood's points, the window's only road points: they did not move for over a second
+    while the camera moved, so they give no length (no fit), but they are seen to stand
+    still all the same and their cells are left out of the road after three windows. Points
+    as still but far ahead (where road moves little at a crawl) or taken before the camera
+    last stood still are not voted."""
+    cam = CameraModel(np.array([[F, 0, 620.0], [0, F, 190.0], [0, 0, 1]]), 1240, 376)
+    cfg = SpeedConfig(enabled=True)
+    cfg.plane.min_texture_along = 0.0
+    gx, gy = np.meshgrid(np.arange(420, 820, 40.0), np.arange(330, 370, 16.0))
+    hood = np.c_[gx.ravel(), gy.ravel()]  # 40 points 4-5 h ahead
+    far = hood - [0.0, 120.0]  # 12-35 h ahead
+    scale = RoadPlaneScale(cam, cfg, camera_height=1.65)
+    for k in range(3):
+        w, prior = _held_window(scale, 1.0 + 0.1 * k, 1.1 + 0.1 * k, np.vstack([hood, far]),
+                                taken=0.0)
+        assert w.flag is WindowFlag.NO_FIT and len(w.held_xy) == len(hood)
+        scale.accept(w, prior)
+    assert not scale.still.outside(hood).any()
+    assert scale.still.outside(far).all()
+    # a point followed for less than STILL_HELD_S is not yet held
+    short, _ = _held_window(scale, 1.0, 1.1, hood, taken=0.2)
+    assert len(short.held_xy) == 0
+    # the camera stood still at 0.5-0.6 s: the points taken before then are not voted
+    scale = RoadPlaneScale(cam, cfg, camera_height=1.65)
+    scale.accept(WindowScale(0.5, 0.6, 0.0, math.inf, 0, 0, WindowFlag.STILL), prior)
+    for k in range(3):
+        w, prior = _held_window(scale, 1.0 + 0.1 * k, 1.1 + 0.1 * k, hood, taken=0.0)
+        scale.accept(w, prior)
+    assert scale.still.outside(hood).all()
+
+
+def test_retry_turns_on_once_half_the_recent_windows_have_no_length():
+    """`lk_retry = "auto"`: nine windows with a length and a standing camera leave it off;
+    five of the last ten moving windows without a length turn it on for the rest of the run;
+    "off" never does."""
+    cam = CameraModel(np.array([[F, 0, 620.0], [0, F, 190.0], [0, 0, 1]]), 1240, 376)
+    prior = WindowPrior(ground_normal(math.radians(1.0)), np.eye(3))
+
+    def window(k, flag):
+        return WindowScale(0.1 * k, 0.1 * k + 0.1, 1.0 if flag is WindowFlag.OK else math.nan,
+                           0.05, 20, 10, flag)
+
+    for mode, turned_on in (("auto", True), ("off", False)):
+        cfg = SpeedConfig(enabled=True)
+        cfg.plane.lk_retry = mode
+        scale = RoadPlaneScale(cam, cfg, camera_height=1.65)
+        flags = [WindowFlag.OK] * 9 + [WindowFlag.STILL] * 5
+        for k, flag in enumerate(flags):
+            scale.accept(window(k, flag), prior)
+        assert scale.flow is not None and not scale.flow.retry
+        for k in range(4):
+            scale.accept(window(20 + 2 * k, WindowFlag.NO_FIT), prior)
+            scale.accept(window(21 + 2 * k, WindowFlag.OK), prior)
+        assert not scale.flow.retry  # four of the last ten
+        scale.accept(window(30, WindowFlag.NO_ROAD), prior)
+        assert scale.flow.retry is turned_on
+        scale.accept(window(31, WindowFlag.OK), prior)
+        assert scale.flow.retry is turned_on
+
+
+def test_a_manual_mask_leaves_out_the_vo_features_outside_it(tmp_path):
+    """`speed.mask_path`: the VO's features outside the mask (white = road) are not road
+    points either: with the lower right quarter masked out, a window of VO features reads the
+    right length from fewer of them."""
+    cam = CameraModel(np.array([[F, 0, 620.0], [0, F, 190.0], [0, 0, 1]]), 1240, 376)
+    rng = np.random.default_rng(9)
+    n = ground_normal(math.radians(1.0))
+    c = np.cross(np.array([1.0, 0.0, 0.0]), n)
+    R = rotvec_to_rot(np.radians([0.05, 0.3, 0.0]))
+    x1, x2 = _scene(rng, n, 1.65, R, -R @ c, 1.2, count=80, noise_px=0.2, ahead=(5.0, 20.0))
+    px1, px2 = (x1 @ cam.K.T)[:, :2], (x2 @ cam.K.T)[:, :2]
+    mask = np.full((376, 1240), 255, np.uint8)
+    mask[250:, 620:] = 0
+    path = tmp_path / "mask.png"
+    cv2.imwrite(str(path), mask)
+    empty = np.zeros((0, 2), np.float32)
+    road = RoadCorrespondences(empty, empty, np.zeros((0, 3), np.float32),
+                               np.zeros((80, 3), np.float32), np.ones(0))
+    out = []
+    for mask_path in (None, str(path)):
+        cfg = SpeedConfig(enabled=True, mask_path=mask_path)
+        cfg.plane.min_texture_along = 0.0
+        scale = RoadPlaneScale(cam, cfg, camera_height=1.65)
+        out.append(scale.measure(R.T, c, True, False, road, px1, px2,
+                                 WindowPrior(n, np.eye(3)), 0.0, 0.1))
+    masked = int(np.sum((px1[:, 1] >= 250) & (px1[:, 0] >= 620)))
+    assert masked >= 10 and out[1].points <= out[0].points - 5
+    assert out[1].length == pytest.approx(1.2, rel=0.02)

@@ -27,7 +27,7 @@ def test_points_follow_a_known_shift_through_a_window_and_carry_on():
     shift = np.array([1.5, 2.25])
     for k in range(4):  # window of three frame steps
         flow.track(_shifted(base, *(k * shift)))
-    start, end, tensors, frac = flow.close_window()
+    start, end, tensors, frac, _, _ = flow.close_window()
     assert np.all(frac == 1.0)  # none lost on this texture
     assert len(start) >= 30 and tensors.shape == (len(start), 3)
     assert np.all(mask[start[:, 1].astype(int), start[:, 0].astype(int)])
@@ -35,7 +35,7 @@ def test_points_follow_a_known_shift_through_a_window_and_carry_on():
     # the next window starts where this one ended, topped up with new points
     for k in range(4, 6):
         flow.track(_shifted(base, *(k * shift)))
-    start2, end2, _, _ = flow.close_window()
+    start2, end2, *_ = flow.close_window()
     assert len(start2) >= len(start)
     np.testing.assert_allclose(end2 - start2, np.tile(2 * shift, (len(start2), 1)), atol=0.1)
 
@@ -83,7 +83,7 @@ def test_homography_prediction_finds_points_that_jump_far():
         flow.track(base)
         flow.track(_shifted(base, 0, 30))
         results.append(flow.close_window())
-    (s0, e0, _, _), (s1, e1, _, _) = results
+    (s0, e0, *_), (s1, e1, *_) = results
     good0 = np.abs((e0 - s0)[:, 1] - 30) < 0.2
     good1 = np.abs((e1 - s1)[:, 1] - 30) < 0.2
     assert good1.sum() > 0.9 * len(s1) and good1.sum() > good0.sum()
@@ -117,15 +117,55 @@ def test_warping_the_frame_before_follows_road_that_grows_and_shears():
     nxt = cv2.warpPerspective(base, H, (w, h), flags=cv2.INTER_LINEAR,
                               borderMode=cv2.BORDER_REFLECT)
     out = []
-    for warp in (False, True):
-        flow = RoadFlow(w, h, max_points=60, warp=warp)
+    for warp, retry in ((False, False), (True, False), (False, True)):
+        flow = RoadFlow(w, h, max_points=60, warp=warp, retry=retry)
         flow.set_region(mask)
         flow.set_prediction(H)
         flow.track(base)
         flow.track(nxt)
-        start, end, _, _ = flow.close_window()
+        start, end, *_ = flow.close_window()
         want = cv2.perspectiveTransform(start.reshape(-1, 1, 2).astype(np.float64), H)
         out.append((len(start), np.linalg.norm(end - want.reshape(-1, 2), axis=1)))
-    (n_plain, err_plain), (n_warp, err_warp) = out
+    (n_plain, err_plain), (n_warp, err_warp), (n_retry, err_retry) = out
     assert n_warp >= 45 and np.median(err_warp) < 0.01
     assert n_plain < 0.7 * n_warp and np.median(err_plain) > 0.3
+    # `retry`: the points the plain search lost are looked for on the warped frame; those it
+    # found keep its answer
+    assert n_retry >= n_warp - 2
+    assert np.sum(err_retry < 0.01) >= n_retry - n_plain - 2
+
+
+def test_points_keep_where_and_when_they_were_taken_and_go_when_dropped():
+    """A point carried on into the next window keeps its origin and the time it was taken
+    (what shows a hood's points standing still for seconds); the points that lie in the area
+    given as `drop` are let go at the next frame, and no new ones are taken there."""
+    base = _texture(seed=3)
+    h, w = base.shape
+    mask = np.zeros(base.shape, bool)
+    mask[120:140, 40:280] = True
+    flow = RoadFlow(w, h, max_points=80)
+    flow.set_region(mask)
+    shift = np.array([1.0, 0.5])
+    for k in range(3):
+        flow.track(_shifted(base, *(k * shift)), 0.1 * k)
+    first = flow.close_window()
+    np.testing.assert_array_equal(first.origin, first.start)
+    assert np.all(first.taken == 0.0)
+    mask[120:220, 40:280] = True  # the region grows: the next window is topped up
+    flow.set_region(mask)
+    for k in range(3, 5):
+        flow.track(_shifted(base, *(k * shift)), 0.1 * k)
+    second = flow.close_window()
+    carried = second.taken == 0.0
+    assert carried.sum() >= 0.9 * len(first.start) and (~carried).any()
+    np.testing.assert_allclose(second.end[carried] - second.origin[carried],
+                               np.tile(4 * shift, (int(carried.sum()), 1)), atol=0.1)
+    np.testing.assert_array_equal(second.origin[~carried], second.start[~carried])
+    assert np.all(second.taken[~carried] == 0.2)  # topped up on the window's first frame
+    drop = np.zeros(base.shape, bool)
+    drop[:, :160] = True
+    flow.set_region(mask & ~drop, drop=drop)
+    for k in range(5, 7):
+        flow.track(_shifted(base, *(k * shift)), 0.1 * k)
+    third = flow.close_window()
+    assert len(third.start) >= 10 and np.all(third.start[:, 0] >= 160 - 1.0)

@@ -53,6 +53,7 @@ class HorizonSource(StrEnum):
 NORMAL_SOURCES = ("motion", "travel", "road")
 LENGTH_SOURCES = ("auto", "direction", "translation")
 CORRIDORS = ("path", "straight")  # speed.plane.corridor
+LK_RETRIES = ("auto", "on", "off")  # speed.plane.lk_retry
 REGION_KINDS = ("trapezoid", "mask")
 
 
@@ -81,6 +82,11 @@ class PlaneScaleConfig:
     # frame to frame, which Lucas-Kanade's shifted window does not model (more and better
     # points at 2-3 m a frame; off by default: snippet_a reads longer, README)
     lk_warp: bool = False
+    # Only the points the shifted window loses looked for again on the warped frame: "auto"
+    # = once the road has had no length in half of the last ten windows (a highway
+    # at 20 fps, where most near points are lost: what the default measures well, it keeps
+    # measuring as it did), "on", "off"
+    lk_retry: str = "auto"
     # A road point lost before the window's end still measures it, over the share of the
     # window it was followed (the camera's motion within a window taken as steady): at
     # highway speeds or several frames a window, most road points do not last a window.
@@ -100,6 +106,10 @@ class PlaneScaleConfig:
     threshold_share: float = 0.06
     min_inliers: int = 5  # points that must agree for a window to have a length
     min_motion_px: float = 0.3  # points that moved less carry no length (and may be the hood)
+    # lengths are chosen by the points whose motion beyond the window's rotation is at least
+    # this, where there are min_inliers of them (far road and a still hood fit a length of
+    # zero as well as the true one)
+    hypothesis_motion_px: float = 1.0
     # A window's length: "direction" = along the essential matrix's direction of travel;
     # "translation" = the whole translation fitted to the road points given the window's
     # rotation; "auto" = along the direction of travel, unless the road's own translation
@@ -277,6 +287,7 @@ def _validate_plane(p: PlaneScaleConfig) -> None:
     _one_of("speed.plane.length", p.length, LENGTH_SOURCES)
     _one_of("speed.plane.normal", p.normal, NORMAL_SOURCES)
     _one_of("speed.plane.corridor", p.corridor, CORRIDORS)
+    _one_of("speed.plane.lk_retry", p.lk_retry, LK_RETRIES)
     if not (1 <= p.max_points <= 2000):
         raise ConfigError("speed.plane.max_points must be between 1 and 2000")
     if not (3 <= p.lk_window <= 101 and 0 <= p.lk_levels <= 6):
@@ -298,6 +309,8 @@ def _validate_plane(p: PlaneScaleConfig) -> None:
     for name, value in positive.items():
         if not (0 < value < 1e6):
             raise ConfigError(f"speed.plane.{name} must be a positive number, not {value}")
+    if not 0 <= p.hypothesis_motion_px < 100:
+        raise ConfigError("speed.plane.hypothesis_motion_px must be in [0, 100) px")
     if not (0 <= p.min_motion_px < 100 and 0 <= p.normal_drift_deg < 90 and p.normal_gate >= 0):
         raise ConfigError("speed.plane.min_motion_px, normal_drift_deg and normal_gate must be "
                           ">= 0")

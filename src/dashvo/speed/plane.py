@@ -113,6 +113,15 @@ def moved_road_points(x1: np.ndarray, n: np.ndarray, h: float, R: np.ndarray, T:
     return _rotate(plane_points(x1, n, h), R, motions) + _translate(np.asarray(T, float), motions)
 
 
+def parallax_px(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, f: float,
+                motions: PointMotions | None = None) -> np.ndarray:
+    """(N,) pixel distance between `x2` (N, 3) and where the rotation alone takes `x1` (N, 3)
+    (a point at infinity): the motion a point shows of the window's translation."""
+    q = _rotate(np.asarray(x1, dtype=np.float64), R, motions)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.linalg.norm(x2[:, :2] - q[:, :2] / q[:, 2:3], axis=1) * f
+
+
 def ground_axes(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(forward (3,), lateral (3,)) unit axes on the road in the camera frame: the optical axis
     laid flat on the road, and the road's rightward direction."""
@@ -248,9 +257,11 @@ def robust_length(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, t: np.ndarray,
                   n: np.ndarray, h: float, f: float, threshold_px: float | np.ndarray = 1.0,
                   max_length: float = math.inf, min_inliers: int = 3,
                   allow_reverse: bool = False,
-                  motions: PointMotions | None = None) -> PlaneLength:
+                  motions: PointMotions | None = None,
+                  hypotheses: np.ndarray | None = None) -> PlaneLength:
     """The window's length over all road candidates: MSAC over the per-point lengths (each
-    a hypothesis; cost = sum of squared pixel residuals capped at the threshold), then
+    a hypothesis; cost = sum of squared pixel residuals capped at the threshold; with
+    `hypotheses` (N,) bool only those points choose the length, the others join its fit), then
     Tukey-weighted least squares on the reprojection error. Points that are not on the road
     (kerbs, cars, a cyclist riding ahead, the own hood) disagree and drop out; near points,
     whose image motion is largest per metre, weigh the most. A hypothesis needs at least
@@ -265,19 +276,11 @@ def robust_length(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, t: np.ndarray,
     t = _translate(t, motions)  # each point's translation per unit of the window's length
     tz = np.broadcast_to(t[..., 2], (N,))
     a, b = _length_equations(P, x2, t)
-    lam_i = _per_point_lengths(a, b)
     lo = -max_length if allow_reverse else 0.0
-    cands = lam_i[np.isfinite(lam_i) & (lam_i > lo) & (lam_i < max_length)]
-    if len(cands) == 0:
+    start = _msac_length(P, x2, t, a, b, f, thr, lo, max_length, min_inliers, hypotheses)
+    if start is None:
         return no_length(N)
-    if len(cands) > _CANDIDATES:
-        cands = np.quantile(cands, np.linspace(0.0, 1.0, _CANDIDATES))
-    r = _residuals(P, x2, t, cands, f) / thr
-    r = np.where(np.isfinite(r), r, np.inf)
-    cost = (np.minimum(r, 1.0) ** 2).sum(axis=1)
-    lam = float(cands[int(np.argmin(cost))])
-    if int((r[int(np.argmin(cost))] < 1.0).sum()) < min_inliers:
-        return no_length(N)
+    lam = start
     for _ in range(6):
         res = _residuals(P, x2, t, lam, f) / thr
         use = np.isfinite(res) & (res < _TUKEY_C)
@@ -311,6 +314,31 @@ def robust_length(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, t: np.ndarray,
     # points must not claim a perfect length
     var = max(float(np.mean(res[inl] ** 2)), 0.0625) * k / max(k - 1, 1)
     return PlaneLength(lam, math.sqrt(var / info), k, N, rms, inl)
+
+
+def _msac_length(P: np.ndarray, x2: np.ndarray, t: np.ndarray, a: np.ndarray, b: np.ndarray,
+                 f: float, thr: np.ndarray, lo: float, hi: float, min_inliers: int,
+                 hypotheses: np.ndarray | None) -> float | None:
+    """`robust_length`'s first guess: the per-point length in (`lo`, `hi`) with the least
+    capped cost over the points `hypotheses` (all when None), if `min_inliers` of them agree
+    with it."""
+    lam_i = _per_point_lengths(a, b)
+    tried = np.isfinite(lam_i) & (lam_i > lo) & (lam_i < hi)
+    if hypotheses is not None:
+        tried &= hypotheses
+    cands = lam_i[tried]
+    if len(cands) == 0:
+        return None
+    if len(cands) > _CANDIDATES:
+        cands = np.quantile(cands, np.linspace(0.0, 1.0, _CANDIDATES))
+    r = _residuals(P, x2, t, cands, f) / thr
+    r = np.where(np.isfinite(r), r, np.inf)
+    if hypotheses is not None:
+        r = r[:, hypotheses]
+    best = int(np.argmin((np.minimum(r, 1.0) ** 2).sum(axis=1)))
+    if int((r[best] < 1.0).sum()) < min_inliers:
+        return None
+    return float(cands[best])
 
 
 def normal_information(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, T: np.ndarray,

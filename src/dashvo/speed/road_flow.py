@@ -27,12 +27,15 @@ class WindowTracks(NamedTuple):
     """The road points of one window: pixel positions at its first frame and at the last
     frame each was followed to (M, 2) float32, their structure tensors where they were taken
     (M, 3) float32 (see `structure_tensors`), and the share of the window each spans (M,):
-    1 for the points followed to its end, which come first."""
+    1 for the points followed to its end, which come first. `origin` (M, 2) float32: where
+    each point was taken (windows before, for the points carried on), at time `taken` (M,) s."""
 
     start: np.ndarray
     end: np.ndarray
     tensor: np.ndarray
     fraction: np.ndarray
+    origin: np.ndarray
+    taken: np.ndarray
 
 
 class RoadFlow:
@@ -43,7 +46,7 @@ class RoadFlow:
     def __init__(self, width: int, height: int, max_points: int = 120,
                  min_distance: float = 8.0, quality: float = 0.01, window: int = 21,
                  levels: int = 3, fb_threshold: float = 0.5, border: int = 8,
-                 warp: bool = False, partial: bool = True):
+                 warp: bool = False, partial: bool = True, retry: bool = False):
         self.width, self.height = width, height
         self.max_points = max_points
         self.min_distance = min_distance
@@ -52,6 +55,7 @@ class RoadFlow:
         self.border = border
         self.warp = warp  # follow on the frame before warped by the prediction
         self.partial = partial  # keep the points lost within a window, as far as they went
+        self.retry = retry  # look for the points lost on the frame warped by the prediction
         self._lk: dict[str, Any] = dict(winSize=(window, window), maxLevel=levels,
                                         criteria=_CRITERIA)
         self.region: np.ndarray | None = None  # (H, W) uint8, 255 = road
@@ -60,24 +64,33 @@ class RoadFlow:
         self.vel = np.zeros((0, 2), np.float32)
         self.tensor = np.zeros((0, 3), np.float32)  # structure tensor where each was taken
         self.age = np.zeros(0, np.int64)  # frames each point has been followed in this window
-        # points lost within this window: start, last position, frames followed, tensor
-        self._lost: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+        self.origin = np.zeros((0, 2), np.float32)  # where each point was taken
+        self.taken = np.zeros(0, np.float64)  # and when (s)
+        # points lost within this window: start, last position, frames followed, tensor,
+        # origin, time taken
+        self._lost: list[tuple[np.ndarray, ...]] = []
         self._times: list[float] = []  # the window's frame times so far (its first frame's on)
         self._frames = 0  # frames tracked
         self.prediction: np.ndarray | None = None  # (3, 3) road homography, frame to frame
         self._roi = (0, 0, width, height)  # x0, y0, x1, y1 of the part of the frames tracked
         self._prev: np.ndarray | None = None
         self._seed_pending = True
+        self._drop: np.ndarray | None = None  # (H, W) bool: points there go at the next frame
 
     def set_prediction(self, H: np.ndarray | None) -> None:
         """Where road points go from one frame to the next: a (3, 3) pixel homography (the
         road's recent motion), or None to predict each point from its own last motion."""
         self.prediction = None if H is None else np.asarray(H, dtype=np.float64)
 
-    def set_region(self, mask: np.ndarray | None, margin: int = 48) -> None:
+    def set_region(self, mask: np.ndarray | None, margin: int = 48,
+                   drop: np.ndarray | None = None) -> None:
         """Where new road points may be taken: (H, W) bool, or None for nowhere. Points are
         followed within the region's bounding box grown by `margin` px (Lucas-Kanade builds
-        its pyramids on that part of the frames only)."""
+        its pyramids on that part of the frames only). The points followed now that lie in
+        `drop` (H, W) bool (the own hood, once it is seen to stand still) are let go at the
+        next frame: they would be followed for ever and take the places of road points."""
+        if drop is not None and drop.any():
+            self._drop = drop
         if mask is None or not mask.any():
             self.region = None
             self._roi = (0, 0, self.width, self.height)
@@ -90,15 +103,18 @@ class RoadFlow:
     def track(self, image: np.ndarray, time: float | None = None) -> None:
         """Follow the points into `image` (H, W) uint8 taken at `time` (s; None: frames are
         evenly spaced); first top up the window that opened on the previous frame."""
+        if self._drop is not None:
+            self._let_go(self._drop)
+        t = float(self._frames + 1) if time is None else float(time)
         if self._prev is not None and self._seed_pending:
-            self._seed(self._prev)
+            self._seed(self._prev, self._times[-1])
         if self._prev is not None and len(self.pts):
             self._follow(self._prev, image)
         elif self._prev is None:
-            self._seed(image)
+            self._seed(image, t)
         self._prev = image
         self._frames += 1
-        self._times.append(float(self._frames) if time is None else float(time))
+        self._times.append(t)
 
     def close_window(self) -> WindowTracks:
         """The road points of the window that ends at the last tracked frame: those followed
@@ -106,17 +122,21 @@ class RoadFlow:
         last position, with the share of the window's time they span. That frame opens the
         next window."""
         starts, ends, tensors = [self.start], [self.pts], [self.tensor]
+        origins, taken = [self.origin], [self.taken]
         fracs = [np.ones(len(self.pts))]
         times = np.asarray(self._times)
         span = times[-1] - times[0] if len(times) > 1 else 0.0
-        for start, end, age, tensor in self._lost if span > 0 else []:
+        for start, end, age, tensor, origin, t in self._lost if span > 0 else []:
             starts.append(start)
             ends.append(end)
             tensors.append(tensor)
             fracs.append((times[age] - times[0]) / span)
+            origins.append(origin)
+            taken.append(t)
         out = WindowTracks(np.vstack(starts).astype(np.float32),
                            np.vstack(ends).astype(np.float32),
-                           np.vstack(tensors).astype(np.float32), np.concatenate(fracs))
+                           np.vstack(tensors).astype(np.float32), np.concatenate(fracs),
+                           np.vstack(origins).astype(np.float32), np.concatenate(taken))
         self.start = self.pts.copy()
         self.age = np.zeros(len(self.pts), np.int64)
         self._lost = []
@@ -124,43 +144,42 @@ class RoadFlow:
         self._seed_pending = True
         return out
 
+    def _let_go(self, drop: np.ndarray) -> None:
+        """Stop following the points that lie in `drop` (H, W) bool."""
+        self._drop = None
+        if not len(self.pts):
+            return
+        xi = np.clip(self.pts[:, 0].astype(int), 0, self.width - 1)
+        yi = np.clip(self.pts[:, 1].astype(int), 0, self.height - 1)
+        keep = ~drop[yi, xi]
+        self.pts, self.start, self.vel = self.pts[keep], self.start[keep], self.vel[keep]
+        self.tensor, self.age = self.tensor[keep], self.age[keep]
+        self.origin, self.taken = self.origin[keep], self.taken[keep]
+
     def _follow(self, prev: np.ndarray, image: np.ndarray) -> None:
         x0, y0, x1, y1 = self._roi
         off = np.array([x0, y0], np.float32)
         prev, image = prev[y0:y1, x0:x1], image[y0:y1, x0:x1]
-        p0 = (self.pts - off).reshape(-1, 1, 2)
         h, w = prev.shape
         predicted, ok = self._predicted()
-        lost = np.zeros(len(p0), bool)
         if predicted is not None and self.warp:
-            # the frame before, moved as the road is predicted to move: each point's patch
-            # then looks as it will in `image` (nearer road grows and shears from frame to
-            # frame, which Lucas-Kanade's shifted window does not model), and only the
-            # prediction's error is left to find
-            assert self.prediction is not None
-            shift = np.array([[1, 0, x0], [0, 1, y0], [0, 0, 1]], np.float64)
-            src = cv2.warpPerspective(prev, np.linalg.inv(shift) @ self.prediction @ shift,
-                                      (w, h), flags=cv2.INTER_LINEAR,
-                                      borderMode=cv2.BORDER_REPLICATE)
             start = np.where(ok[:, None], predicted, self.pts).astype(np.float32) - off
-            start = start.reshape(-1, 1, 2)
-            guess, lost = start, ~ok  # a point the warp cannot place is not looked for
+            p1, good = self._search(self._warped(prev, off), image, start, start)
+            good &= ok  # a point the warp cannot place is not looked for
         else:
-            src, start = prev, p0
             moved = self.pts + self.vel
             if predicted is not None:
                 moved = np.where(ok[:, None], predicted, moved)
-            guess = (moved.astype(np.float32) - off).reshape(-1, 1, 2)
-        p1, st1, _ = cv2.calcOpticalFlowPyrLK(src, image, start, guess.copy(),
-                                              flags=cv2.OPTFLOW_USE_INITIAL_FLOW, **self._lk)
-        good = (st1.ravel() == 1) & ~lost
-        if self.fb_threshold > 0:  # 0: no backward check (half the cost)
-            back, st2, _ = cv2.calcOpticalFlowPyrLK(image, src, p1, start.copy(),
-                                                    flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
-                                                    **self._lk)
-            fb = np.linalg.norm((back - start).reshape(-1, 2), axis=1)
-            good &= (st2.ravel() == 1) & (fb < self.fb_threshold)
-        p1 = p1.reshape(-1, 2)
+            p1, good = self._search(prev, image, self.pts - off,
+                                    moved.astype(np.float32) - off)
+            again = ~good & ok
+            if self.retry and predicted is not None and again.any():
+                # looked for again on the warped frame: near road that stretched too much
+                # for the shifted window (most of it at highway speed); the points found
+                # keep the plain search's answer
+                guess = predicted[again].astype(np.float32) - off
+                p1[again], good[again] = self._search(self._warped(prev, off), image, guess,
+                                                      guess)
         b = self.border
         good = (good
                 & (p1[:, 0] >= b) & (p1[:, 0] < w - b) & (p1[:, 1] >= b) & (p1[:, 1] < h - b))
@@ -168,12 +187,44 @@ class RoadFlow:
         lost_here = ~good & (self.age >= 1)
         if self.partial and lost_here.any():  # as far as they were followed in this window
             self._lost.append((self.start[lost_here], self.pts[lost_here], self.age[lost_here],
-                               self.tensor[lost_here]))
+                               self.tensor[lost_here], self.origin[lost_here],
+                               self.taken[lost_here]))
         self.vel = (p1 - self.pts)[good]
         self.pts = p1[good].astype(np.float32)
         self.start = self.start[good]
         self.tensor = self.tensor[good]
         self.age = self.age[good] + 1
+        self.origin = self.origin[good]
+        self.taken = self.taken[good]
+
+    def _warped(self, prev: np.ndarray, off: np.ndarray) -> np.ndarray:
+        """The frame before (its part at `off`), moved as the road is predicted to move: each
+        point's patch then looks as it will in the next frame (nearer road grows and shears
+        from frame to frame, which Lucas-Kanade's shifted window does not model), and only
+        the prediction's error is left to find."""
+        assert self.prediction is not None
+        h, w = prev.shape
+        shift = np.array([[1, 0, off[0]], [0, 1, off[1]], [0, 0, 1]], np.float64)
+        return cv2.warpPerspective(prev, np.linalg.inv(shift) @ self.prediction @ shift,
+                                   (w, h), flags=cv2.INTER_LINEAR,
+                                   borderMode=cv2.BORDER_REPLICATE)
+
+    def _search(self, src: np.ndarray, image: np.ndarray, start: np.ndarray, guess: np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray]:
+        """Lucas-Kanade from `start` (N, 2) px in `src` to `image`, searched from `guess`
+        (N, 2), with the forward-backward check: positions (N, 2) and whether found (N,)."""
+        p0 = np.ascontiguousarray(start, np.float32).reshape(-1, 1, 2)
+        p1, st1, _ = cv2.calcOpticalFlowPyrLK(src, image, p0,
+                                              np.array(guess, np.float32).reshape(-1, 1, 2),
+                                              flags=cv2.OPTFLOW_USE_INITIAL_FLOW, **self._lk)
+        good = st1.ravel() == 1
+        if self.fb_threshold > 0:  # 0: no backward check (half the cost)
+            back, st2, _ = cv2.calcOpticalFlowPyrLK(image, src, p1, p0.copy(),
+                                                    flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
+                                                    **self._lk)
+            fb = np.linalg.norm((back - p0).reshape(-1, 2), axis=1)
+            good &= (st2.ravel() == 1) & (fb < self.fb_threshold)
+        return p1.reshape(-1, 2), good
 
     def _predicted(self) -> tuple[np.ndarray | None, np.ndarray]:
         """Where the prediction puts each point in the next frame ((N, 2) px, or None without
@@ -185,7 +236,7 @@ class RoadFlow:
             g = q[:, :2] / q[:, 2:3]
         return g, np.isfinite(g).all(axis=1) & (q[:, 2] > 0)
 
-    def _seed(self, image: np.ndarray) -> None:
+    def _seed(self, image: np.ndarray, time: float) -> None:
         self._seed_pending = False
         need = self.max_points - len(self.pts)
         if self.region is None or need <= 0:
@@ -210,6 +261,8 @@ class RoadFlow:
         self.pts = np.vstack([self.pts, new])
         self.start = np.vstack([self.start, new])
         self.age = np.concatenate([self.age, np.zeros(len(new), np.int64)])
+        self.origin = np.vstack([self.origin, new])
+        self.taken = np.concatenate([self.taken, np.full(len(new), time)])
         self.tensor = np.vstack([self.tensor, structure_tensors(image, new)]).astype(np.float32)
 
     def _neighbour_velocity(self, new: np.ndarray, k: int = 5) -> np.ndarray:

@@ -10,7 +10,7 @@ Driven by the pipeline (`VisualOdometry`), in this order:
   the road normal;
 - `accept(...)`, in window order: the normal filter and the speed filter take the window, the
   road region moves with the normal, bends as the path does and loses what was seen to stand
-  still; returns the speed the window moved at (causal);
+  still (`still_mask`); returns the speed the window moved at (causal);
 - `finish(frame_times)`: the smoothed speed of every frame, for the files and the final
   trajectory.
 
@@ -20,7 +20,7 @@ Without a camera height every length is in camera heights ("unit-free").
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, NamedTuple
 
 import cv2
 import numpy as np
@@ -43,7 +43,9 @@ from dashvo.speed.plane import (
     normal_angles,
     normal_information,
     normal_perpendicular_to,
+    parallax_px,
     path_offset,
+    plane_points,
     point_motions,
     robust_length,
     robust_translation,
@@ -54,7 +56,13 @@ from dashvo.speed.plane import (
 from dashvo.speed.region import polygon_mask
 from dashvo.speed.road_flow import RoadFlow, structure_tensors, texture_along
 from dashvo.speed.sample import SpeedSample
-from dashvo.speed.still_mask import STILL_PREDICTED_PX, StillMask
+from dashvo.speed.still_mask import (
+    STILL_DRIFT_PX,
+    STILL_HELD_S,
+    STILL_NEAR_H,
+    STILL_PREDICTED_PX,
+    StillMask,
+)
 from dashvo.speed.window import RoadCorrespondences, WindowFlag, WindowPrior, WindowScale
 from dashvo.trajectory.poses import rot_to_rotvec, rotvec_to_rot
 
@@ -88,7 +96,8 @@ class RoadPlaneScale:
         p = self.pcfg
         self.flow = RoadFlow(camera.width, camera.height, p.max_points, p.min_distance,
                              p.quality, p.lk_window, p.lk_levels, p.fb_threshold,
-                             warp=p.lk_warp, partial=p.partial_tracks) \
+                             warp=p.lk_warp, partial=p.partial_tracks,
+                             retry=p.lk_retry == "on") \
             if p.road_flow else None
         fz = cfg.fusion
         self.speed_filter = SpeedFilter(fz.accel_noise * self.h, fz.gate, fz.reset_after,
@@ -103,6 +112,8 @@ class RoadPlaneScale:
         self._region_normal: np.ndarray | None = None
         self._region_bend = 0.0
         self._last_time: float | None = None
+        self._moving_since = -math.inf  # the end of the last window the camera stood still
+        self._fitted: list[bool] = []  # whether each recent moving window had a length
         self._frame_dt = math.nan
         self.smoothed: SmoothedSpeeds | None = None
         # recent directions of travel (window time, world frame direction)
@@ -132,7 +143,7 @@ class RoadPlaneScale:
                                        np.ones(0))
         tracks = self.flow.close_window()
         return RoadCorrespondences(tracks.start, tracks.end, tracks.tensor, vo_tensor,
-                                   tracks.fraction)
+                                   tracks.fraction, tracks.origin, tracks.taken)
 
     # -- per window -----------------------------------------------------------------------
 
@@ -168,12 +179,13 @@ class RoadPlaneScale:
             else n_prior
         R = R_rel.T  # X2 = R X1 + T (camera 1 -> camera 2)
         t = -R @ c
-        x1, x2, xy, frac = self._road_points(road, vo_start, vo_end, n, R, t,
-                                             prior.curvature)
+        x1, x2, xy, frac, held = self._road_points(road, vo_start, vo_end, n, R, t,
+                                                   prior.curvature, t1)
         pitch_deg, roll_deg = (math.degrees(a) for a in normal_angles(n))
         if len(x1) < p.min_inliers:
             return WindowScale(t0, t1, math.nan, math.inf, len(x1), 0, WindowFlag.NO_ROAD,
-                               pitch_deg, roll_deg, direction=c)
+                               pitch_deg, roll_deg, direction=c,
+                               held_xy=held[0], held_since=held[1])
         moved_px = np.linalg.norm((x2[:, :2] - x1[:, :2]) * self.f, axis=1)
         moving = moved_px >= p.min_motion_px
         x1m, x2m = x1[moving], x2[moving]
@@ -181,10 +193,16 @@ class RoadPlaneScale:
         all_motions = None if frac is None else point_motions(R, frac)
         fm = None if all_motions is None else all_motions.subset(moving)
         thr = p.threshold_px + p.threshold_share * moved_px[moving]
+        # lengths are chosen by the points that show the translation clearly: far road moves
+        # by the rotation alone and fits a length of zero as well as the true one, and so
+        # does a still overlay (a hood, a timestamp) while the camera goes straight; the
+        # others join the chosen length's fit
+        hyp = parallax_px(x1m, x2m, R, self.f, fm) >= p.hypothesis_motion_px
+        hyp_or_all = hyp if int(hyp.sum()) >= p.min_inliers else None
         est: PlaneLength | PlaneTranslation
         est = robust_length(x1m, x2m, R, t, n, self.h, self.f, thr,
                             min_inliers=p.min_inliers, allow_reverse=self.cfg.allow_reverse,
-                            motions=fm) \
+                            motions=fm, hypotheses=hyp_or_all) \
             if known else no_length(len(x1m))
         length, sigma0, T, free = est.length, est.sigma, est.length * t, t
         if not by_direction or p.length == "auto":
@@ -207,7 +225,8 @@ class RoadPlaneScale:
                 length, sigma0, T, free = tr.length, tr.sigma, tr.T, None
         if not est.ok:
             return WindowScale(t0, t1, math.nan, math.inf, len(x1), 0, WindowFlag.NO_FIT,
-                               pitch_deg, roll_deg, direction=c)
+                               pitch_deg, roll_deg, direction=c,
+                               held_xy=held[0], held_since=held[1])
         inl1, inl2 = x1m[est.mask], x2m[est.mask]
         basis = tangent_basis(n)
         delta, info, var = normal_information(inl1, inl2, R, T, n, self.h, self.f, basis,
@@ -217,7 +236,7 @@ class RoadPlaneScale:
         normal_obs = (n_obs / np.linalg.norm(n_obs), basis, info, var)
         if isinstance(est, PlaneLength) and p.road_tilt_deg > 0:
             est, n = self._tilted(est, n, basis, delta, info, var, x1m, x2m, R, t, thr,
-                                  motions=fm)
+                                  motions=fm, hypotheses=hyp_or_all)
             length, sigma0, T = est.length, est.sigma, est.length * t
             pitch_deg, roll_deg = (math.degrees(a) for a in normal_angles(n))
         sigma = math.hypot(sigma0, self.cfg.fusion.min_sigma * abs(length))
@@ -239,7 +258,8 @@ class RoadPlaneScale:
         return WindowScale(t0, t1, length, sigma, len(x1), est.inliers, WindowFlag.OK,
                            pitch_deg, roll_deg, est.rms_px, motion=(R, T, n),
                            normal_obs=normal_obs,
-                           still_xy=still_xy, moving_xy=moving_xy, direction=c)
+                           still_xy=still_xy, moving_xy=moving_xy, direction=c,
+                           held_xy=held[0], held_since=held[1])
 
     def accept(self, w: WindowScale, prior: WindowPrior) -> FusedSpeed:
         """Take a measured window, in window order: update the road normal, the speed and the
@@ -272,6 +292,11 @@ class RoadPlaneScale:
             self._travel.append((mid, prior.R_wc @ w.direction))
             _expire(self._travel, mid - self.pcfg.travel_seconds)
         self.still.vote(w.still_xy, w.moving_xy)
+        self._retry_if_failing(w.flag)
+        if w.flag is WindowFlag.STILL:
+            self._moving_since = w.t1
+        elif len(w.held_xy):  # held while the camera moved all along
+            self.still.vote(w.held_xy[w.held_since >= self._moving_since], np.zeros((0, 2)))
         self._predict_from(w)
         if self.normal is not None:
             self._update_region(self.normal.in_camera(prior.R_wc))
@@ -375,14 +400,15 @@ class RoadPlaneScale:
     def _tilted(self, est: PlaneLength, n: np.ndarray, basis: np.ndarray,
                 delta: np.ndarray, info: np.ndarray, var: float, x1: np.ndarray,
                 x2: np.ndarray, R: np.ndarray, t: np.ndarray, thr: np.ndarray,
-                rounds: int = 2, motions: PointMotions | None = None
-                ) -> tuple[PlaneLength, np.ndarray]:
+                rounds: int = 2, motions: PointMotions | None = None,
+                hypotheses: np.ndarray | None = None) -> tuple[PlaneLength, np.ndarray]:
         """The window's length along `t` with its normal pitched by what its own road points
         say (`delta`, `info`, `var` at `n`, from `normal_information`), within
         `road_tilt_deg` of `n`: the road ahead need not run along the direction of travel
         the essential matrix gives (a slope that changes, that direction's own error).
         Returns the length and the normal used; `est` and `n` where the points cannot say.
-        `motions`: each point's share of the window's motion (`plane.point_motions`)."""
+        `motions`: each point's share of the window's motion (`plane.point_motions`),
+        `hypotheses` the points whose lengths are tried (`plane.robust_length`)."""
         sigma = math.radians(self.pcfg.road_tilt_deg)
         best, n_used, d_n = est, n, delta
         for k in range(rounds):
@@ -391,7 +417,8 @@ class RoadPlaneScale:
             n_new /= np.linalg.norm(n_new)
             trial = robust_length(x1, x2, R, t, n_new, self.h, self.f, thr,
                                   min_inliers=self.pcfg.min_inliers,
-                                  allow_reverse=self.cfg.allow_reverse, motions=motions)
+                                  allow_reverse=self.cfg.allow_reverse, motions=motions,
+                                  hypotheses=hypotheses)
             if not trial.ok:
                 break
             best, n_used = trial, n_new
@@ -401,6 +428,19 @@ class RoadPlaneScale:
                     basis, free=t, motions=None if motions is None else motions.subset(trial.mask))
                 d_n = d_new + np.array([pitch, 0.0])
         return best, n_used
+
+    def _retry_if_failing(self, flag: WindowFlag) -> None:
+        """With `lk_retry = "auto"`: once half of the last RETRY_WINDOWS windows that moved
+        had no length, the road points the shifted window loses are looked for again on the
+        warped frame, for the rest of the run."""
+        if self.flow is None or self.pcfg.lk_retry != "auto" or self.flow.retry:
+            return
+        if flag in (WindowFlag.STILL, WindowFlag.NO_MOTION):
+            return
+        self._fitted.append(flag in (WindowFlag.OK, WindowFlag.REJECTED))
+        del self._fitted[:-RETRY_WINDOWS]
+        if len(self._fitted) == RETRY_WINDOWS and 2 * sum(self._fitted) <= RETRY_WINDOWS:
+            self.flow.retry = True
 
     def _predict_from(self, w: WindowScale) -> None:
         """Predict the road points' next moves from this window's road motion (constant
@@ -432,28 +472,34 @@ class RoadPlaneScale:
 
     def _road_points(self, road: RoadCorrespondences, vo_start: np.ndarray,
                      vo_end: np.ndarray, n: np.ndarray, R: np.ndarray, t: np.ndarray,
-                     curvature: float = 0.0
-                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
-        """Normalised (M, 3) points at the window's start and end (or where each was last
-        seen) that are in the corridor and have texture along their motion, the extra road
-        points' start pixels among them (for the still mask; the VO's features are not voted
-        on), and the share of the window each spans (M,), None when all span it whole."""
+                     curvature: float = 0.0, t1: float = math.nan) -> _RoadPoints:
+        """The window's road points in the corridor that have texture along their motion
+        (see `_RoadPoints`); `t1` (s) the window's end."""
         p = self.pcfg
         parts0, parts1, tensors, fracs, xy = [], [], [], [], None
+        held = np.zeros(0, bool)
+        since = np.zeros(0)
         if len(road.start):
-            parts0.append(self.camera.undistort_points(road.start))
-            parts1.append(self.camera.undistort_points(road.end))
-            tensors.append(road.tensor)
-            fracs.append(road.fraction)
-            xy = np.asarray(road.start, dtype=np.float64)
+            keep = self._off_overlays(road.start)
+            parts0.append(self.camera.undistort_points(road.start[keep]))
+            parts1.append(self.camera.undistort_points(road.end[keep]))
+            tensors.append(road.tensor[keep])
+            fracs.append(road.fraction[keep])
+            xy = np.asarray(road.start, dtype=np.float64)[keep]
+            if road.origin is not None and road.taken is not None:
+                since = road.taken[keep]
+                drift = np.linalg.norm(road.end[keep] - road.origin[keep], axis=1)
+                held = ((road.fraction[keep] == 1.0) & (t1 - since >= STILL_HELD_S)
+                        & (drift < STILL_DRIFT_PX))
         if p.vo_features and len(vo_start):
-            keep = self.still.outside(vo_start)
+            keep = self._off_overlays(vo_start)
             parts0.append(np.asarray(vo_start, dtype=np.float64)[keep])
             parts1.append(np.asarray(vo_end, dtype=np.float64)[keep])
             tensors.append(road.vo_tensor[keep])
             fracs.append(np.ones(int(keep.sum())))
         if not parts0:
-            return np.zeros((0, 3)), np.zeros((0, 3)), None, None
+            return _RoadPoints(np.zeros((0, 3)), np.zeros((0, 3)), None, None,
+                               (np.zeros((0, 2)), np.zeros(0)))
         P0, P1 = np.vstack(parts0), np.vstack(parts1)
         x1 = np.c_[P0, np.ones(len(P0))] @ self.Kinv.T
         x2 = np.c_[P1, np.ones(len(P1))] @ self.Kinv.T
@@ -466,10 +512,30 @@ class RoadPlaneScale:
             along = np.stack([t[0] - q[:, 0] / q[:, 2] * t[2], t[1] - q[:, 1] / q[:, 2] * t[2]],
                              axis=1)
             keep &= texture_along(np.vstack(tensors), along) >= p.min_texture_along
+        held_at = (np.zeros((0, 2)), np.zeros(0))
         if xy is not None:
-            xy = xy[keep[: len(xy)]]
+            k = len(xy)
+            if held.any():
+                # near road moves by several px a second at walking pace: a point there that
+                # stayed put while the camera moved is on something that moves with it
+                near = plane_points(x1[:k], n, self.h)[:, 2] <= STILL_NEAR_H * self.h
+                held &= keep[:k] & near
+                held_at = (xy[held], since[held])
+            xy = xy[keep[:k]]
         frac = np.concatenate(fracs)[keep]
-        return x1[keep], x2[keep], xy, None if np.all(frac == 1.0) else frac
+        return _RoadPoints(x1[keep], x2[keep], xy, None if np.all(frac == 1.0) else frac,
+                           held_at)
+
+    def _off_overlays(self, xy: np.ndarray) -> np.ndarray:
+        """(N,) bool: the points (N, 2) px (distorted) outside the cells seen to stand still
+        and inside the manual mask, if there is one."""
+        keep = self.still.outside(xy)
+        if self._manual_mask is not None and len(xy):
+            h, w = self._manual_mask.shape
+            xi = np.clip(np.asarray(xy)[:, 0].astype(int), 0, w - 1)
+            yi = np.clip(np.asarray(xy)[:, 1].astype(int), 0, h - 1)
+            keep &= self._manual_mask[yi, xi]
+        return keep
 
     def _update_region(self, n: np.ndarray) -> None:
         """Where new road points are taken: the corridor for normal `n` (camera frame), minus
@@ -486,18 +552,35 @@ class RoadPlaneScale:
         poly = corridor_polygon(self.K, n, p.corridor_width, p.corridor_length,
                                 curvature=bend)
         mask = polygon_mask(self.camera.width, self.camera.height, poly)
+        overlay = np.zeros_like(mask)
         still = self.still.cells()
         if still.any():
             up = cv2.resize(still.astype(np.uint8), None, fx=p.still_cell, fy=p.still_cell,
                             interpolation=cv2.INTER_NEAREST)
             up = cv2.dilate(up, np.ones((3, 3), np.uint8), iterations=p.still_cell // 2)
-            mask &= ~up[: self.camera.height, : self.camera.width].astype(bool)
+            overlay |= up[: self.camera.height, : self.camera.width].astype(bool)
         if self._manual_mask is not None:
-            mask &= self._manual_mask
-        self.flow.set_region(mask)
+            overlay |= ~self._manual_mask
+        self.flow.set_region(mask & ~overlay, drop=overlay)
         self._region_normal = n
         self._region_bend = bend
         self.still.changed = False
+
+
+RETRY_WINDOWS = 10  # windows over which `lk_retry = "auto"` counts the lengths missed
+
+
+class _RoadPoints(NamedTuple):
+    """Normalised (M, 3) points at a window's start and end (or where each was last seen),
+    the extra road points' start pixels among them (for the still mask; the VO's features are
+    not voted on), the share of the window each spans (M,) (None when all span it whole), and
+    and the points held still (WindowScale's `held_xy`, `held_since`; empty when none are)."""
+
+    x1: np.ndarray
+    x2: np.ndarray
+    xy: np.ndarray | None
+    frac: np.ndarray | None
+    held: tuple[np.ndarray, np.ndarray]
 
 
 def _expire(recent: list, before: float) -> None:

@@ -1,5 +1,9 @@
 """Cells of the image where road points stand still while the road flows past: the own
-hood, a dashboard, a timestamp overlay. They stop giving road points (`speed.plane.still_mask`)."""
+hood, a dashboard, a timestamp overlay. They stop giving road points, and the points followed
+there are let go (`speed.plane.still_mask`). A point is seen to stand still in two ways: it
+stayed put where the window's road length moved the road by several pixels, or, needing no
+length (at first the hood's points may be all the road points there are), it stayed put for
+a second on the near road while the camera moved."""
 
 from __future__ import annotations
 
@@ -12,6 +16,14 @@ import numpy as np
 # moving votes) is left out of the road region.
 STILL_PREDICTED_PX = 3.0
 STILL_VOTES = 3
+# Without a length to predict with (the hood's points may be all there is at first): a point
+# within this many camera heights ahead that was followed this long (s) and stayed within
+# this many px of where it was taken, while the camera moved, is seen to stand still. Road
+# that near moves by several px a second at walking pace (KITTI's camera: 7 px per metre
+# driven at 8 heights, 18 at 5).
+STILL_NEAR_H = 8.0
+STILL_HELD_S = 1.0
+STILL_DRIFT_PX = 1.0
 
 
 class StillMask:

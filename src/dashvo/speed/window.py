@@ -35,6 +35,9 @@ class RoadCorrespondences:
     tensor: np.ndarray
     vo_tensor: np.ndarray
     fraction: np.ndarray
+    # where each point was taken (M, 2) px and when (M,) s: None when not known
+    origin: np.ndarray | None = None
+    taken: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -69,6 +72,9 @@ class WindowScale:
     normal_obs: tuple | None = None
     still_xy: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     moving_xy: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    # near road points that have not moved since they were taken (K, 2) px, and when (K,) s
+    held_xy: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    held_since: np.ndarray = field(default_factory=lambda: np.zeros(0))
     direction: np.ndarray | None = None  # the window's direction of travel (camera 1)
     motion: tuple | None = None  # (R, T, n): camera 1 -> 2 as X2 = R X1 + T, road normal
     speed: float = math.nan  # fused, causal (set by accept)
@@ -80,9 +86,11 @@ class WindowScale:
 
     def slim(self) -> WindowScale:
         """This window without the per-point arrays and the geometry only the window's own
-        acceptance reads (still_xy, moving_xy, normal_obs, motion): what a run keeps of
-        every window, so that the windows of an hour of video do not hold their road points."""
+        acceptance reads (still_xy, moving_xy, held_xy, normal_obs, motion): what a run keeps
+        of every window, so that the windows of an hour of video do not hold their road
+        points."""
         return replace(self, still_xy=np.zeros((0, 2)), moving_xy=np.zeros((0, 2)),
+                       held_xy=np.zeros((0, 2)), held_since=np.zeros(0),
                        normal_obs=None, motion=None)
 
     @property
