@@ -63,10 +63,9 @@ def test_seq00_rigid_ate(metric):
     assert ev["ate_m"]["rmse"] < 1.0  # of 145 m, rigid alignment only
 
 
-@pytest.mark.xfail(strict=True, reason="KITTI t_err 2.34 % (median 2.34 % over five seeds of "
-                   "the robust fit's samples, OpenCV 5.1.0.95 / NumPy 2.4.6; 2.24 and 2.27 % "
-                   "on December 15): the path reads 2.6 % short at 1.65 m (scaled to the "
-                   "reference's length: 1.60 %)")
+@pytest.mark.xfail(strict=True, reason="KITTI t_err 2.28 % (median 2.36 % over five seeds of "
+                   "the robust fit's samples, OpenCV 5.1.0.95 / NumPy 2.4.6, 23 December; "
+                   "2.24 and 2.27 % on December 15): the path reads 2.5 % short at 1.65 m")
 def test_seq00_kitti_error_within_the_issue_bound(metric):
     assert metric["seq00_200"][0]["evaluation"]["kitti"]["t_err_pct"] < 2.0
 
