@@ -229,3 +229,15 @@ def test_speed_config_round_trips_through_toml(tmp_path):
     path.write_text('[speed]\ncombine = "quantile"\ncamera_height = 1.5\nhorizon = "foe"\n')
     cfg = load_config(path).speed
     assert (cfg.combine, cfg.camera_height, cfg.horizon) == ("quantile", 1.5, "foe")
+
+
+def test_grid_index_reads_masks_and_coarser_grids_at_points():
+    """Pixel (7.9, 3.2) lies in row 3, column 7 of a mask and in the 4 px cell (0, 1); points
+    off the grid (negative, beyond its edge) are clamped to its border."""
+    from dashvo.speed.region import grid_index
+
+    xy = np.array([[7.9, 3.2], [-0.5, -3.0], [50.0, 9.99]])
+    rows, cols = grid_index(xy, (10, 12))
+    assert rows.tolist() == [3, 0, 9] and cols.tolist() == [7, 0, 11]
+    rows, cols = grid_index(xy, (3, 3), cell=4)
+    assert rows.tolist() == [0, 0, 2] and cols.tolist() == [1, 0, 2]

@@ -331,10 +331,11 @@ def _msac_length(P: np.ndarray, x2: np.ndarray, t: np.ndarray, a: np.ndarray, b:
         return None
     if len(cands) > _CANDIDATES:
         cands = np.quantile(cands, np.linspace(0.0, 1.0, _CANDIDATES))
+    if hypotheses is not None:  # only they score: their residuals alone
+        P, x2, thr = P[hypotheses], x2[hypotheses], thr[hypotheses]
+        t = t if t.ndim == 1 else t[hypotheses]
     r = _residuals(P, x2, t, cands, f) / thr
     r = np.where(np.isfinite(r), r, np.inf)
-    if hypotheses is not None:
-        r = r[:, hypotheses]
     best = int(np.argmin((np.minimum(r, 1.0) ** 2).sum(axis=1)))
     if int((r[best] < 1.0).sum()) < min_inliers:
         return None

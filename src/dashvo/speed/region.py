@@ -31,6 +31,17 @@ def polygon_mask(width: int, height: int, corners: np.ndarray) -> np.ndarray:
     return mask.astype(bool)
 
 
+def grid_index(xy: np.ndarray, shape: tuple[int, ...], cell: int = 1
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, cols) int (N,) of the `cell` px squares of a grid of `shape` (rows, cols) that
+    the points `xy` (N, 2) px fall in, clamped to the grid: `grid[rows, cols]` reads a mask
+    (cell 1) or a coarser grid at the points."""
+    xy = np.asarray(xy)
+    rows = np.clip((xy[:, 1] // cell).astype(int), 0, shape[0] - 1)
+    cols = np.clip((xy[:, 0] // cell).astype(int), 0, shape[1] - 1)
+    return rows, cols
+
+
 def clip_mask(mask: np.ndarray, horizon_row: float, margin: int) -> np.ndarray:
     """`mask` with the rows at or above the horizon (+1 px) and a `margin` px border cleared,
     so every road point has a finite ground distance and a whole patch."""

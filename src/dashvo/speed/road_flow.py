@@ -20,6 +20,8 @@ from typing import Any, NamedTuple
 import cv2
 import numpy as np
 
+from dashvo.speed.region import grid_index
+
 _CRITERIA = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)
 
 
@@ -149,9 +151,7 @@ class RoadFlow:
         self._drop = None
         if not len(self.pts):
             return
-        xi = np.clip(self.pts[:, 0].astype(int), 0, self.width - 1)
-        yi = np.clip(self.pts[:, 1].astype(int), 0, self.height - 1)
-        keep = ~drop[yi, xi]
+        keep = ~drop[grid_index(self.pts, drop.shape)]
         self.pts, self.start, self.vel = self.pts[keep], self.start[keep], self.vel[keep]
         self.tensor, self.age = self.tensor[keep], self.age[keep]
         self.origin, self.taken = self.origin[keep], self.taken[keep]

@@ -53,7 +53,7 @@ from dashvo.speed.plane import (
     tilted_pitch,
     travel_on_road,
 )
-from dashvo.speed.region import polygon_mask
+from dashvo.speed.region import grid_index, polygon_mask
 from dashvo.speed.road_flow import RoadFlow, structure_tensors, texture_along
 from dashvo.speed.sample import SpeedSample
 from dashvo.speed.still_mask import (
@@ -531,10 +531,7 @@ class RoadPlaneScale:
         and inside the manual mask, if there is one."""
         keep = self.still.outside(xy)
         if self._manual_mask is not None and len(xy):
-            h, w = self._manual_mask.shape
-            xi = np.clip(np.asarray(xy)[:, 0].astype(int), 0, w - 1)
-            yi = np.clip(np.asarray(xy)[:, 1].astype(int), 0, h - 1)
-            keep &= self._manual_mask[yi, xi]
+            keep &= self._manual_mask[grid_index(xy, self._manual_mask.shape)]
         return keep
 
     def _update_region(self, n: np.ndarray) -> None:
@@ -573,7 +570,7 @@ RETRY_WINDOWS = 10  # windows over which `lk_retry = "auto"` counts the lengths 
 class _RoadPoints(NamedTuple):
     """Normalised (M, 3) points at a window's start and end (or where each was last seen),
     the extra road points' start pixels among them (for the still mask; the VO's features are
-    not voted on), the share of the window each spans (M,) (None when all span it whole), and
+    not voted on), the share of the window each spans (M,) (None when all span it whole),
     and the points held still (WindowScale's `held_xy`, `held_since`; empty when none are)."""
 
     x1: np.ndarray

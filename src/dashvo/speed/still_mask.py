@@ -11,6 +11,8 @@ import math
 
 import numpy as np
 
+from dashvo.speed.region import grid_index
+
 # A point is seen to stand still when the road's motion puts it this many px away and it
 # moved less than `min_motion_px`; a cell with that many such votes (and more than twice its
 # moving votes) is left out of the road region.
@@ -44,9 +46,7 @@ class StillMask:
         c = self.cell
         for xy, votes in ((still_xy, self._still), (moving_xy, self._moving)):
             if len(xy):
-                r = np.clip((xy[:, 1] // c).astype(int), 0, votes.shape[0] - 1)
-                k = np.clip((xy[:, 0] // c).astype(int), 0, votes.shape[1] - 1)
-                np.add.at(votes, (r, k), 1)
+                np.add.at(votes, grid_index(xy, votes.shape, c), 1)
                 self.changed = True
 
     def cells(self) -> np.ndarray:
@@ -58,7 +58,4 @@ class StillMask:
         still = self.cells()
         if not still.any():
             return np.ones(len(xy), bool)
-        c = self.cell
-        r = np.clip((np.asarray(xy)[:, 1] // c).astype(int), 0, still.shape[0] - 1)
-        k = np.clip((np.asarray(xy)[:, 0] // c).astype(int), 0, still.shape[1] - 1)
-        return ~still[r, k]
+        return ~still[grid_index(xy, still.shape, self.cell)]
