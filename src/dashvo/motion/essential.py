@@ -15,11 +15,13 @@ import numpy as np
 from dashvo.config import MotionConfig
 from dashvo.enums import StrEnum
 from dashvo.motion.lmeds import find_essential_lmeds
+from dashvo.motion.opencv_lmeds import find_essential_opencv_lmeds
 from dashvo.motion.refine import refine_pose
 from dashvo.trajectory.poses import rotation_angle_deg
 
-# estimators run by cv2.findEssentialMat itself ("usac-lmeds" is dashvo.motion.lmeds)
-_METHODS = {"lmeds": cv2.LMEDS, "ransac": cv2.RANSAC, "magsac": cv2.USAC_MAGSAC}
+# estimators run by cv2.findEssentialMat itself ("lmeds" is OpenCV's LMedS as
+# dashvo.motion.opencv_lmeds computes it, "usac-lmeds" is dashvo.motion.lmeds)
+_METHODS = {"ransac": cv2.RANSAC, "magsac": cv2.USAC_MAGSAC}
 
 
 class MotionStatus(StrEnum):
@@ -146,15 +148,22 @@ def _essential(p0: np.ndarray, p1: np.ndarray, K: np.ndarray, cfg: MotionConfig
             # call: another seed gives it the points in another order, hence other samples
             order = (np.arange(len(p0)) if cfg.seed == 0
                      else np.random.default_rng(cfg.seed).permutation(len(p0)))
-            E, mask = cv2.findEssentialMat(p0[order], p1[order], K,
-                                           method=_METHODS[cfg.estimator],
-                                           prob=cfg.confidence, threshold=cfg.ransac_threshold)
-            if E is None or E.shape[0] < 3:
-                return None
-            E = E[:3]
             inl = np.ones(len(p0), bool)
-            if mask is not None:
-                inl[order] = mask.ravel().astype(bool)
+            if cfg.estimator == "lmeds":
+                found = find_essential_opencv_lmeds(p0[order], p1[order], K, cfg.confidence)
+                if found is None:
+                    return None
+                E, inl[order] = found
+            else:
+                E, mask = cv2.findEssentialMat(p0[order], p1[order], K,
+                                               method=_METHODS[cfg.estimator],
+                                               prob=cfg.confidence,
+                                               threshold=cfg.ransac_threshold)
+                if E is None or E.shape[0] < 3:
+                    return None
+                E = E[:3]
+                if mask is not None:
+                    inl[order] = mask.ravel().astype(bool)
     except cv2.error:  # the five-point solver asserts on degenerate samples (solvePoly)
         return None
     return (E, inl) if E is not None else None
