@@ -26,6 +26,7 @@ configuration (of this tree, or of the baseline's when both are given).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import resource
@@ -96,6 +97,15 @@ def pipeline(path: Path, repeat: int, variant: str, config: str | None = None) -
         cfg.speed.threaded = variant == "plane"
         scale = RoadPlaneScale(cam, cfg.speed, camera_height=CAMERA_HEIGHT_M)
     vo = VisualOdometry(cam, cfg, None, src.fps, scale=scale)
+    try:  # as dashvo.runner.run_pipeline runs
+        from dashvo.runner import single_threaded_blas
+    except ImportError:  # a baseline tree from before it
+        single_threaded_blas = contextlib.nullcontext
+    with single_threaded_blas():
+        return _timed(vo, path, cfg, repeat)
+
+
+def _timed(vo, path: Path, cfg, repeat: int) -> dict:
     cpu0 = _usage()["cpu"]
     t = time.perf_counter()
     n, wait = 0, 0.0

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from dashvo.camera.io import read_camera
 from dashvo.camera.model import DEFAULT_HFOV_DEG, CameraModel
@@ -109,6 +110,17 @@ def _process_frames(source: FrameSource, vo: VisualOdometry,
     return n
 
 
+def single_threaded_blas() -> threadpool_limits:
+    """A context in which the BLAS (NumPy's OpenBLAS) runs on the calling thread alone, for
+    the whole process; the limit it had comes back on leaving.
+
+    Its own pool (a thread per core) only competes with the pipeline's threads for the
+    cores: its matrices in a run are small (the essential matrix's samples, the road's
+    lengths) and its threads spin between them (the 480p clip: 41 against 33 ms of CPU a
+    frame)."""
+    return threadpool_limits(limits=1, user_api="blas")
+
+
 def run_pipeline(input_path: str | os.PathLike, config: Config,
                  camera_file: str | os.PathLike | None = None,
                  fov_deg: float | None = None, fps: float | None = None,
@@ -121,6 +133,19 @@ def run_pipeline(input_path: str | os.PathLike, config: Config,
     sees every frame after the pipeline has processed it (a viewer, the report's frames).
     With `rotation_prior` (the input's gyro) each motion window uses its rotation
     (`config.imu`, dashvo.motion.prior_motion)."""
+    with single_threaded_blas():
+        return _run_pipeline(input_path, config, camera_file, fov_deg, fps, speed_factory,
+                             progress, observers, rotation_prior)
+
+
+def _run_pipeline(input_path: str | os.PathLike, config: Config,
+                 camera_file: str | os.PathLike | None = None,
+                 fov_deg: float | None = None, fps: float | None = None,
+                 speed_factory: Callable[[CameraModel], FrameSpeedSource | RoadPlaneScale]
+                 | None = None,
+                 progress: Callable[[int, int | None], None] | None = None,
+                 observers: Sequence[FrameObserver] = (),
+                 rotation_prior: RotationPrior | None = None) -> PipelineResult:
     source = open_source(os.fspath(input_path), config.input.process_width, fps,
                          realtime=config.input.realtime)
     camera = resolve_camera(source, camera_file, fov_deg)
