@@ -1,7 +1,7 @@
 """Cost and accuracy of the motion stage's robust fits, window by window, on KITTI drives.
 
     DASHVO_DATA=../shared/data python bench/motion.py [--drives snippet_a raw_0005 seq00_200]
-        [--estimators lmeds usac-lmeds:134 usac-lmeds:300 usac-lmeds:1000 ransac magsac]
+        [--estimators lmeds cv2-lmeds usac-lmeds:134 usac-lmeds:300 usac-lmeds:1000 ransac magsac]
     python bench/motion.py --cluster [--estimators ...]
 
 Each drive is run once with the default configuration (motion on the main thread) to record
@@ -10,8 +10,12 @@ every window's correspondences; every estimator then estimates every window agai
 time per estimate (the refinement's share apart) and its errors against the ground truth's
 relative pose over the same frames: rotation angle, direction of travel (windows that moved
 more than 5 cm), and how many windows it held. `usac-lmeds:N` is `motion.estimator =
-"usac-lmeds"` with `motion.lmeds_hypotheses = N`. CPU times are process times (less sensitive
-to a busy machine than wall time, not immune to it).
+"usac-lmeds"` with `motion.lmeds_hypotheses = N`; `cv2-lmeds` is the default `lmeds` with
+`cv2.findEssentialMat(method=cv2.LMEDS)` itself in place of dashvo.motion.opencv_lmeds (which
+gives its answer in less time: the last column says whether every estimate is the same bit
+for bit). The fits run on one BLAS thread, as in a run (dashvo.runner.single_threaded_blas).
+CPU times are process times (less sensitive to a busy machine than wall time, not immune to
+it).
 
 `--cluster` (no data needed) runs each estimator, bucketed as configured, on the synthetic scene
 of tests/test_motion.py's dense-cluster case (a 1 deg turn with a third of the features on
@@ -27,17 +31,18 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 import dashvo.motion.essential as essential
 import dashvo.motion.prior_motion as prior_motion
 import dashvo.pipeline as pipeline
 from dashvo.config import MotionConfig, load_config
-from dashvo.runner import run_pipeline
+from dashvo.runner import run_pipeline, single_threaded_blas
 from dashvo.trajectory.poses import rotation_angle_deg, rotvec_to_rot, yaw_deg
 
 DRIVES = ("snippet_a", "raw_0005", "seq00_200")
-ESTIMATORS = ("lmeds", "usac-lmeds:134", "usac-lmeds:300", "usac-lmeds:1000", "ransac",
+ESTIMATORS = ("lmeds", "cv2-lmeds", "usac-lmeds:134", "usac-lmeds:300", "usac-lmeds:1000", "ransac",
               "magsac")
 
 
@@ -73,6 +78,7 @@ def motion_config(name: str) -> MotionConfig:
     (keys: integer fields of MotionConfig)."""
     base = load_config().motion
     estimator, *rest = name.split(":")
+    estimator = "lmeds" if estimator == "cv2-lmeds" else estimator
     cfg = replace(base, estimator=estimator)
     for part in rest:
         key, eq, value = part.partition("=")
@@ -80,10 +86,20 @@ def motion_config(name: str) -> MotionConfig:
     return cfg
 
 
-def evaluate(windows: list[tuple], gt: np.ndarray, cfg: MotionConfig) -> dict:
-    """CPU ms per estimate (total, refinement) and errors against the ground truth."""
+def _cv2_lmeds(p0: np.ndarray, p1: np.ndarray, K: np.ndarray, confidence: float):
+    E, mask = cv2.findEssentialMat(p0, p1, K, method=cv2.LMEDS, prob=confidence)
+    if E is None or E.shape[0] < 3:
+        return None
+    return E[:3], mask.ravel().astype(bool)
+
+
+def evaluate(windows: list[tuple], gt: np.ndarray, cfg: MotionConfig, opencv: bool = False
+             ) -> dict:
+    """CPU ms per estimate (total, refinement), errors against the ground truth and the
+    estimates' rotations; `opencv`: "lmeds" by cv2.findEssentialMat itself."""
     refine_s = 0.0
     refine = essential.refine_pose
+    lmeds = essential.find_essential_opencv_lmeds
 
     def timed_refine(*args):
         nonlocal refine_s
@@ -93,12 +109,17 @@ def evaluate(windows: list[tuple], gt: np.ndarray, cfg: MotionConfig) -> dict:
         return out
 
     essential.refine_pose = timed_refine
+    if opencv:
+        essential.find_essential_opencv_lmeds = _cv2_lmeds
     try:
-        t = time.process_time()
-        estimates = [essential.estimate_motion(p0, p1, K, cfg) for _, _, p0, p1, K in windows]
-        total = time.process_time() - t
+        with single_threaded_blas():
+            t = time.process_time()
+            estimates = [essential.estimate_motion(p0, p1, K, cfg)
+                         for _, _, p0, p1, K in windows]
+            total = time.process_time() - t
     finally:
         essential.refine_pose = refine
+        essential.find_essential_opencv_lmeds = lmeds
     rot, dirs, held = [], [], 0
     for (a, b, *_), m in zip(windows, estimates, strict=True):
         T = np.linalg.inv(gt[a]) @ gt[b]
@@ -112,7 +133,7 @@ def evaluate(windows: list[tuple], gt: np.ndarray, cfg: MotionConfig) -> dict:
             dirs.append(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
     n = len(windows)
     return {"ms": 1000 * total / n, "refine_ms": 1000 * refine_s / n, "rot": np.array(rot),
-            "dir": np.array(dirs), "held": held}
+            "dir": np.array(dirs), "held": held, "R": [m.R for m in estimates]}
 
 
 def cluster_errors(cfg: MotionConfig, scenes: int = 8, seeds: int = 4) -> np.ndarray:
@@ -158,18 +179,21 @@ def main() -> None:
     if not data:
         raise SystemExit("set DASHVO_DATA to the shared data folder")
     print(f"{'drive':10s} {'estimator':32s} {'ms/est':>7s} {'refine':>7s}  {'rot mean':>8s} "
-          f"{'rot max':>7s}  {'dir mean':>8s} {'dir max':>7s}  held")
+          f"{'rot max':>7s}  {'dir mean':>8s} {'dir max':>7s}  held  same as cv2-lmeds")
     for name in args.drives:
         drive = Path(data) / "kitti" / name
         poses = np.loadtxt(drive / "poses.txt").reshape(-1, 3, 4)
         gt = np.tile(np.eye(4), (len(poses), 1, 1))
         gt[:, :3] = poses
         windows = record_windows(drive)
+        reference = evaluate(windows, gt, motion_config("lmeds"), opencv=True)["R"]
         for est in args.estimators:
-            r = evaluate(windows, gt, motion_config(est))
+            r = evaluate(windows, gt, motion_config(est), opencv=est.startswith("cv2-"))
+            same = all(np.array_equal(a, b) for a, b in zip(r["R"], reference, strict=True))
             print(f"{name:10s} {est:32s} {r['ms']:7.2f} {r['refine_ms']:7.2f}  "
                   f"{r['rot'].mean():8.4f} {r['rot'].max():7.3f}  {r['dir'].mean():8.3f} "
-                  f"{r['dir'].max():7.2f}  {r['held']}/{len(windows)}", flush=True)
+                  f"{r['dir'].max():7.2f}  {r['held']}/{len(windows)}  "
+                  f"{'yes' if same else 'no'}", flush=True)
 
 
 if __name__ == "__main__":
