@@ -60,7 +60,9 @@ def test_the_same_answer_at_other_confidences(confidence):
 
 def test_five_point_solutions_are_essential_and_hold_the_true_motion():
     """On exact correspondences one of a sample's solutions is the true E (up to sign), and
-    every real one meets the five epipolar constraints and the essential matrix's own."""
+    every real one meets the five epipolar constraints and the essential matrix's own. (The
+    solutions only rank the samples, within a 20 % margin of the least median, so 1e-5 of
+    unit-norm E is far more than enough; LAPACK's eigenvectors give 2e-6 at worst here.)"""
     R = rotvec_to_rot(np.radians([1.0, -3.0, 0.5]))
     c = np.array([0.2, -0.05, 1.0])
     t = -R.T @ c  # X1 = R^T (X - c) = R^T X + t
@@ -75,7 +77,7 @@ def test_five_point_solutions_are_essential_and_hold_the_true_motion():
     assert real.any(axis=1).all()
     for s in range(S):
         sols = Es[s][real[s]]
-        assert min(min(np.abs(E - E_true).max(), np.abs(E + E_true).max()) for E in sols) < 1e-6
+        assert min(min(np.abs(E - E_true).max(), np.abs(E + E_true).max()) for E in sols) < 1e-5
         h0 = np.c_[x0[s], np.ones(5)]
         h1 = np.c_[x1[s], np.ones(5)]
         for E in sols:

@@ -1,5 +1,5 @@
 """OpenCV's LMedS essential matrix (`cv2.findEssentialMat(method=cv2.LMEDS)`), the same answer
-in a third of the time (`motion.estimator = "lmeds"`, the default).
+for less than half the CPU (`motion.estimator = "lmeds"`, the default).
 
 OpenCV spends nearly all of an LMedS estimate in its five-point solver: a polynomial of
 degree ten per sample, solved by an iterative root finder, about 0.3 ms a sample and 134
@@ -146,21 +146,12 @@ def _real_eigenvectors(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Which eigenvalues of each real matrix of A (S, 10, 10) are real (S, 10) bool, and the
     eigenvectors (S, 10, 10) (row k: eigenvector k; meaningless where not real).
 
-    cv2.eigenNonSymmetric one matrix at a time takes half the time of NumPy's batched eig
-    here. It gives the real parts only: a complex pair shows as two equal real parts, next
-    to each other (its Hessenberg QR writes them together)."""
-    S = len(A)
-    values = np.empty((S, 10))
-    vectors = np.empty((S, 10, 10))
-    for s, a in enumerate(A):
-        ev, evec = cv2.eigenNonSymmetric(a)
-        values[s] = ev.ravel()
-        vectors[s] = evec
-    pair = values[:, 1:] == values[:, :-1]
-    real = np.ones((S, 10), bool)
-    real[:, 1:] &= ~pair
-    real[:, :-1] &= ~pair
-    return real, vectors
+    One batched call: cv2.eigenNonSymmetric one matrix at a time takes half the CPU, but
+    each of its calls gives up the GIL and waits to have it back, up to a switch interval
+    (5 ms) when another thread runs Python, as the pipeline's do."""
+    lam, vec = np.linalg.eig(A)
+    real = np.abs(lam.imag) <= 1e-9 * (1 + np.abs(lam.real))
+    return real, vec.real.transpose(0, 2, 1)
 
 
 def five_point_solutions(x0: np.ndarray, x1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
