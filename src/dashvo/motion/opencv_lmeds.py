@@ -35,6 +35,7 @@ MODEL_POINTS = 5
 CONTENDER_MARGIN = 0.2  # samples within this share of the least median are re-solved by OpenCV
 ROTATION_ONLY_PX = 0.05  # a sample a rotation explains this well is left to OpenCV's LMedS
 COLLINEAR_PX = 1e-6  # and so is one on a line (its solver asserts on both)
+_NEARLY_REAL = 1e-6  # eigenvalues this close to the real axis (relative) are ranked as real
 _OPENCV_OUTLIER_SHARE = 0.45  # ptsetreg.cpp's LMeDS sizes its sample count for this
 _OPENCV_MAX_ITERS = 1000  # cv2.findEssentialMat's default maxIters
 
@@ -148,9 +149,11 @@ def _real_eigenvectors(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
     One batched call: cv2.eigenNonSymmetric one matrix at a time takes half the CPU, but
     each of its calls gives up the GIL and waits to have it back, up to a switch interval
-    (5 ms) when another thread runs Python, as the pipeline's do."""
+    (5 ms) when another thread runs Python, as the pipeline's do. A nearly double real root
+    can come out as a pair with a small imaginary part: within `_NEARLY_REAL` it is ranked
+    (a wrong candidate costs a re-solve at most; a missing one could lose OpenCV's)."""
     lam, vec = np.linalg.eig(A)
-    real = np.abs(lam.imag) <= 1e-9 * (1 + np.abs(lam.real))
+    real = np.abs(lam.imag) <= _NEARLY_REAL * (1 + np.abs(lam.real))
     return real, vec.real.transpose(0, 2, 1)
 
 
@@ -216,7 +219,8 @@ def degenerate_samples(p0: np.ndarray, p1: np.ndarray, K: np.ndarray, samples: n
     b0 = _bearings(p0, K)
     b1 = _bearings(p1, K)
     # A rotation keeps the angles between bearings: a pair whose cosine changes by more than
-    # twice the angle ROTATION_ONLY_PX subtends rules a sample out before the rotation fit.
+    # 4 times the angle ROTATION_ONLY_PX subtends (2 would do) rules a sample out before the
+    # rotation fit.
     i, j = np.triu_indices(MODEL_POINTS, 1)
     a, b = samples[:, i], samples[:, j]
     change = np.abs(np.einsum("sk,sk->s", b0[a.ravel()], b0[b.ravel()])
