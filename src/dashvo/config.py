@@ -77,9 +77,10 @@ class MotionConfig:
 
     interval: int = 0  # n: frames between essential-matrix estimates; 0 = from interval_s
     interval_s: float = 0.15  # with interval = 0: n = round(fps * interval_s), at least 1
-    # "lmeds" (paper): cv2.findEssentialMat's LMedS (134 samples, 0.3 ms each in its
-    # five-point solver); "usac-lmeds": least median of squares over `lmeds_hypotheses`
-    # samples of USAC's five-point solver (dashvo.motion.lmeds: a sixth of the time; end to
+    # "lmeds" (paper): cv2.findEssentialMat's LMedS (134 samples), its answer bit for bit
+    # for less than half its CPU (dashvo.motion.opencv_lmeds); "usac-lmeds": least median of
+    # squares over `lmeds_hypotheses` samples of USAC's five-point solver
+    # (dashvo.motion.lmeds: a sixth of the time of OpenCV's own; end to
     # end over ten seeds better in 10 of the README's 18 figures, worse in 8, the GoPro
     # walk's speed r most: README); "ransac", "magsac"
     estimator: str = "lmeds"

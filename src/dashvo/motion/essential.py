@@ -153,7 +153,8 @@ def _essential(p0: np.ndarray, p1: np.ndarray, K: np.ndarray, cfg: MotionConfig
                 found = find_essential_opencv_lmeds(p0[order], p1[order], K, cfg.confidence)
                 if found is None:
                     return None
-                E, inl[order] = found
+                E, mask_in_order = found
+                inl[order] = mask_in_order
             else:
                 E, mask = cv2.findEssentialMat(p0[order], p1[order], K,
                                                method=_METHODS[cfg.estimator],
