@@ -31,13 +31,13 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 import dashvo.motion.essential as essential
 import dashvo.motion.prior_motion as prior_motion
 import dashvo.pipeline as pipeline
 from dashvo.config import MotionConfig, load_config
+from dashvo.motion.opencv_lmeds import opencv_own_lmeds
 from dashvo.runner import run_pipeline, single_threaded_blas
 from dashvo.trajectory.poses import rotation_angle_deg, rotvec_to_rot, yaw_deg
 
@@ -86,13 +86,6 @@ def motion_config(name: str) -> MotionConfig:
     return cfg
 
 
-def _cv2_lmeds(p0: np.ndarray, p1: np.ndarray, K: np.ndarray, confidence: float):
-    E, mask = cv2.findEssentialMat(p0, p1, K, method=cv2.LMEDS, prob=confidence)
-    if E is None or E.shape[0] < 3:
-        return None
-    return E[:3], mask.ravel().astype(bool)
-
-
 def evaluate(windows: list[tuple], gt: np.ndarray, cfg: MotionConfig, opencv: bool = False
              ) -> dict:
     """CPU ms per estimate (total, refinement), errors against the ground truth and the
@@ -110,7 +103,7 @@ def evaluate(windows: list[tuple], gt: np.ndarray, cfg: MotionConfig, opencv: bo
 
     essential.refine_pose = timed_refine
     if opencv:
-        essential.find_essential_opencv_lmeds = _cv2_lmeds
+        essential.find_essential_opencv_lmeds = opencv_own_lmeds
     try:
         with single_threaded_blas():
             t = time.process_time()

@@ -165,9 +165,10 @@ def test_usac_lmeds_keeps_opencvs_inlier_rule():
 def test_usac_lmeds_draws_as_many_samples_as_opencvs_lmeds():
     """motion.lmeds_hypotheses = 0 draws OpenCV's LMedS count (ptsetreg.cpp's rule: 134 at
     0.999, 89 at 0.99): the same model as asking for that many, another with more."""
-    from dashvo.motion.lmeds import find_essential_lmeds, opencv_lmeds_samples
+    from dashvo.motion.lmeds import find_essential_lmeds
+    from dashvo.motion.opencv_lmeds import lmeds_sample_count
 
-    assert opencv_lmeds_samples(0.999) == 134 and opencv_lmeds_samples(0.99) == 89
+    assert lmeds_sample_count(0.999) == 134 and lmeds_sample_count(0.99) == 89
     R = rotvec_to_rot(np.radians([0.2, 1.0, 0.1]))
     p0, p1 = two_views(R, np.array([0.1, 0.0, 1.0]), noise=0.8, seed=6)
     default, _ = find_essential_lmeds(p0, p1, K)

@@ -8,7 +8,8 @@ whose median squared Sampson error over all points is least (its LMedS score; no
 optimisation, no polishing, and a threshold too small to end the sampling early, so every
 one of `hypotheses` samples is tried), and the inliers are chosen by OpenCV's LMedS rule: a
 squared error within (2.5 * 1.4826 * (1 + 5 / (n - 5)) * sqrt(median))^2. By default as many
-samples as OpenCV's LMedS draws (`opencv_lmeds_samples`): the same method, a sixth of the time.
+samples as OpenCV's LMedS draws (`opencv_lmeds.lmeds_sample_count`): the same method, a sixth of
+the time.
 More samples are not better: on a dense cluster of features on a moving object, the least
 median can be the cluster's motion, and more samples find it more often (bench/motion.py
 --cluster: largest yaw error 0.16 deg with 134 samples, 0.33 with 300, 1.6 with 1000).
@@ -16,20 +17,12 @@ median can be the cluster's motion, and more samples find it more often (bench/m
 
 from __future__ import annotations
 
-import math
-
 import cv2
 import numpy as np
 
+from dashvo.motion.opencv_lmeds import lmeds_sample_count
+
 _TINY_THRESHOLD_PX = 1e-3  # USAC's termination counts inliers at this: none, so no early stop
-_OPENCV_OUTLIER_SHARE = 0.45  # the share OpenCV's LMedS sizes its sample count for
-
-
-def opencv_lmeds_samples(confidence: float, model_points: int = 5) -> int:
-    """The number of samples OpenCV's LMedS draws at `confidence` (ptsetreg.cpp: enough for
-    one outlier-free sample at 45 % outliers; 134 for five points at 0.999)."""
-    inlier_sample = (1.0 - _OPENCV_OUTLIER_SHARE) ** model_points
-    return max(3, round(math.log(1.0 - confidence) / math.log(1.0 - inlier_sample)))
 
 
 def _usac_params(hypotheses: int, confidence: float, seed: int) -> cv2.UsacParams:
@@ -76,7 +69,7 @@ def find_essential_lmeds(p0: np.ndarray, p1: np.ndarray, K: np.ndarray, hypothes
     n = len(p0)
     if n < 5:
         return None, np.zeros(n, bool)
-    params = _usac_params(hypotheses or opencv_lmeds_samples(confidence), confidence, seed)
+    params = _usac_params(hypotheses or lmeds_sample_count(confidence), confidence, seed)
     E, _ = cv2.findEssentialMat(p0, p1, K, K, None, None, params)
     if E is None or E.shape[0] < 3:
         return None, np.zeros(n, bool)

@@ -265,8 +265,10 @@ def _collinear(p: np.ndarray) -> np.ndarray:
     return least <= COLLINEAR_PX ** 2 + 1e-14 * (sxx + syy)
 
 
-def _opencv_lmeds(p0: np.ndarray, p1: np.ndarray, K: np.ndarray, confidence: float
-                  ) -> tuple[np.ndarray, np.ndarray] | None:
+def opencv_own_lmeds(p0: np.ndarray, p1: np.ndarray, K: np.ndarray, confidence: float
+                     ) -> tuple[np.ndarray, np.ndarray] | None:
+    """`cv2.findEssentialMat(method=cv2.LMEDS)` itself, as find_essential_opencv_lmeds
+    returns it (E (3, 3), inliers (N,) bool, or None)."""
     E, mask = cv2.findEssentialMat(p0, p1, K, method=cv2.LMEDS, prob=confidence)
     if E is None or E.shape[0] < 3:
         return None
@@ -293,14 +295,14 @@ def find_essential_opencv_lmeds(p0: np.ndarray, p1: np.ndarray, K: np.ndarray,
     n = len(p0)
     # below 2 * 5 points the median is one of the sample's own (zero but for rounding)
     if n < 2 * MODEL_POINTS or not (np.isfinite(p0).all() and np.isfinite(p1).all()):
-        return _opencv_lmeds(p0, p1, K, confidence)
+        return opencv_own_lmeds(p0, p1, K, confidence)
     samples = opencv_samples(n, lmeds_sample_count(confidence))
     if degenerate_samples(p0, p1, K, samples).any():
-        return _opencv_lmeds(p0, p1, K, confidence)
+        return opencv_own_lmeds(p0, p1, K, confidence)
     x0, x1 = normalise(p0, K), normalise(p1, K)
     Es, real = five_point_solutions(x0[samples], x1[samples])
     if not np.isfinite(Es[real]).all():
-        return _opencv_lmeds(p0, p1, K, confidence)
+        return opencv_own_lmeds(p0, p1, K, confidence)
     approx = _sample_medians(Es, real, x0, x1)
     exact: dict[int, list[tuple[float, np.ndarray]]] = {}
     best = math.inf
@@ -322,7 +324,7 @@ def find_essential_opencv_lmeds(p0: np.ndarray, p1: np.ndarray, K: np.ndarray,
             if m < least:
                 least, winner = m, E
     if winner is None:
-        return _opencv_lmeds(p0, p1, K, confidence)
+        return opencv_own_lmeds(p0, p1, K, confidence)
     return winner.copy(), lmeds_inliers(squared_sampson(winner, x0, x1), least)
 
 

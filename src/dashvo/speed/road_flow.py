@@ -151,7 +151,10 @@ class RoadFlow:
         self._drop = None
         if not len(self.pts):
             return
-        keep = ~drop[grid_index(self.pts, drop.shape)]
+        self._keep(~drop[grid_index(self.pts, drop.shape)])
+
+    def _keep(self, keep: np.ndarray) -> None:
+        """Keep the points `keep` (M,) bool of every per-point array."""
         self.pts, self.start, self.vel = self.pts[keep], self.start[keep], self.vel[keep]
         self.tensor, self.age = self.tensor[keep], self.age[keep]
         self.origin, self.taken = self.origin[keep], self.taken[keep]
@@ -189,13 +192,10 @@ class RoadFlow:
             self._lost.append((self.start[lost_here], self.pts[lost_here], self.age[lost_here],
                                self.tensor[lost_here], self.origin[lost_here],
                                self.taken[lost_here]))
-        self.vel = (p1 - self.pts)[good]
-        self.pts = p1[good].astype(np.float32)
-        self.start = self.start[good]
-        self.tensor = self.tensor[good]
-        self.age = self.age[good] + 1
-        self.origin = self.origin[good]
-        self.taken = self.taken[good]
+        self.vel = p1 - self.pts
+        self.pts = p1.astype(np.float32)
+        self._keep(good)
+        self.age += 1
 
     def _warped(self, prev: np.ndarray, off: np.ndarray) -> np.ndarray:
         """The frame before (its part at `off`), moved as the road is predicted to move: each
