@@ -12,8 +12,9 @@ and then. The samples whose median comes within `CONTENDER_MARGIN` of the least 
 solved again by OpenCV itself (`cv2.findEssentialMat` on five points returns all of a sample's
 solutions, computed exactly as inside its LMedS), and the winner, its median and its inliers
 come from those numbers, in OpenCV's order and with its tie rule. The result is OpenCV's
-bit for bit wherever OpenCV's error on a sample moves its median by less than that margin
-(every estimate of the shared drives: tests/test_opencv_lmeds.py). OpenCV's LMedS runs
+bit for bit unless OpenCV's error on a sample lowers its median by more than that margin
+below the exact solutions' (never on the shared drives: tests/test_opencv_lmeds.py; once in
+67 estimates of a synthetic highway with a 30 % hood, README). OpenCV's LMedS runs
 itself where this could not give its answer: fewer than ten points, a sample its solver
 asserts on (`degenerate_samples`: its error is the answer), a solution that is not finite.
 
