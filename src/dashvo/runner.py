@@ -6,9 +6,10 @@ PipelineResult; `dashvo.run` (api.py) adds the evaluation, the GPS check and the
 
 from __future__ import annotations
 
+import contextlib
 import os
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -110,15 +111,21 @@ def _process_frames(source: FrameSource, vo: VisualOdometry,
     return n
 
 
-def single_threaded_blas() -> threadpool_limits:
+@contextlib.contextmanager
+def single_threaded_blas() -> Iterator[None]:
     """A context in which the BLAS (NumPy's OpenBLAS) runs on the calling thread alone, for
-    the whole process; the limit it had comes back on leaving.
+    the whole process; the limit it had comes back on leaving normally.
 
     Its own pool (a thread per core) only competes with the pipeline's threads for the
     cores: its matrices in a run are small (the essential matrix's samples, the road's
     lengths) and its threads spin between them (the 480p clip: 41 against 33 ms of CPU a
-    frame)."""
-    return threadpool_limits(limits=1, user_api="blas")
+    frame). Left by an exception (Ctrl-C) the pool stays at one thread: restoring it starts
+    OpenBLAS's threads as the process ends, which aborted a batch worker on Ctrl-C ("terminate
+    called without an active exception", 2 of 32 runs of test_batch's Ctrl-C test; 0 of 24
+    without the restore)."""
+    limiter = threadpool_limits(limits=1, user_api="blas")
+    yield
+    limiter.restore_original_limits()
 
 
 def run_pipeline(input_path: str | os.PathLike, config: Config,
