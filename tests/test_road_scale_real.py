@@ -320,16 +320,23 @@ def test_synthetic_highway_drive_is_measured_through_short_lived_road_points(hig
     assert any("measured in only" in w for w in whole["warnings"])
 
 
-def test_road_points_lost_at_highway_speed_are_looked_for_on_the_warped_frame(tmp_path):
-    """A 640x480 highway (`dashvo synth --speed-scale 2.5 --fps 20 --height 480 --seed 4`):
-    with Lucas-Kanade's shifted window alone the road has a length in 8 of 67 windows and
-    the path reads -4.4 %; the default (`lk_retry = "auto"`) sees the windows fail, looks
-    for the points it loses again on the frame warped by the road's predicted motion, and
-    measures 58 windows, the path within 3 % (+1.2 %; other synthetic highways, README:
-    640x360 seeds 1-3 -0.3, +3.8, +0.2 %, 640x480 seed 5 +0.9 %)."""
-    seq = tmp_path / "highway480"
+@pytest.fixture(scope="module")
+def highway480(tmp_path_factory):
+    """`dashvo synth --speed-scale 2.5 --fps 20 --height 480 --seed 4`: a 640x480 highway."""
+    seq = tmp_path_factory.mktemp("synth480") / "highway480"
     assert main(["synth", "--out", str(seq), "--duration", "10", "--fps", "20", "--height",
                  "480", "--speed-scale", "2.5", "--seed", "4", "--quiet"]) == 0
+    return seq
+
+
+def test_road_points_lost_at_highway_speed_are_looked_for_on_the_warped_frame(highway480,
+                                                                              tmp_path):
+    """The 640x480 highway: with Lucas-Kanade's shifted window alone the road has a length
+    in 8 of 67 windows and the path reads -4.4 %; the default (`lk_retry = "auto"`) sees the
+    windows fail, looks for the points it loses again on the frame warped by the road's
+    predicted motion, and measures 58 windows, the path within 3 % (+1.2 %; other synthetic
+    highways, README: 640x360 seeds 1-3 -0.3, +3.8, +0.2 %, 640x480 seed 5 +0.9 %)."""
+    seq = highway480
     s = _run(tmp_path / "o", seq, "--camera-height", 1.5)
     assert abs(s["speed"]["vs_ground_truth"]["path_length_error"]) < 0.03
     plain = tmp_path / "plain.toml"
@@ -338,12 +345,51 @@ def test_road_points_lost_at_highway_speed_are_looked_for_on_the_warped_frame(tm
     assert s["speed"]["window_flags"]["ok"] > 3 * off["speed"]["window_flags"].get("ok", 0)
 
 
+def _stamped_copy(src, dst, fps=20.0):
+    """The frames of a sequence with a dashcam's date, time and speed burnt in at the bottom
+    (white on a black rim, the seconds counting)."""
+    (dst / "image_0").mkdir(parents=True)
+    for i, f in enumerate(sorted((src / "image_0").glob("*.png"))):
+        im = cv2.imread(str(f), cv2.IMREAD_GRAYSCALE)
+        h, w = im.shape
+        t = int(i / fps)
+        text = f"2026/12/23 17:{t // 60:02d}:{t % 60:02d}  087 KM/H"
+        for colour, thickness in ((0, 4), (255, 1)):
+            cv2.putText(im, text, (w // 4, h - 14), cv2.FONT_HERSHEY_SIMPLEX, 0.6, colour,
+                        thickness)
+        cv2.imwrite(str(dst / "image_0" / f.name), im)
+    for p in src.iterdir():
+        if p.is_file():
+            shutil.copy(p, dst / p.name)
+
+
+def test_a_burnt_in_timestamp_is_not_measured_as_road(highway480, tmp_path, monkeypatch):
+    """The 640x480 highway with a timestamp burnt in at the bottom: its glyphs are the
+    strongest corners of the road region, and Lucas-Kanade loses them within a window as the
+    road flows behind them, so they are never followed for a second; but they are taken
+    again at the same pixels window after window, which shows them standing still
+    (`still_mask.RetakenSpots`). Path within 3 % (+2.7 %). Without that test (a streak
+    never long enough) the glyphs' points stay road points and the road has a length in 3
+    of 67 windows: -12.0 %."""
+    from dashvo.speed import still_mask
+
+    seq = tmp_path / "stamped"
+    _stamped_copy(highway480, seq)
+    s = _run(tmp_path / "a", seq, "--camera-height", 1.5)
+    assert s["speed"]["still_cells"] > 5
+    assert abs(s["speed"]["vs_ground_truth"]["path_length_error"]) < 0.03
+    monkeypatch.setattr(still_mask, "STILL_RETAKEN", 256)  # above the streaks' 8-bit count
+    off = _run(tmp_path / "b", seq, "--camera-height", 1.5)
+    assert off["speed"]["vs_ground_truth"]["path_length_error"] < -0.06
+    assert off["speed"]["window_flags"]["ok"] < 0.5 * s["speed"]["window_flags"]["ok"]
+
+
 def test_the_own_hood_at_highway_speed_is_not_measured_as_road(highway, tmp_path):
     """The synthetic highway with the still hood over its bottom fifth: 24 m/s, so the road
     points flow out of the frame within a frame or two while the hood's stay. They are seen
     to stand still (followed for over a second without moving, no length needed), let go
     and left out of the road; lengths are chosen by the points that moved, and the smoother
-    mends the first windows. Path within 3 % (+2.4 %; seeds 1 and 3: -0.8, -0.5 %; before:
+    mends the first windows. Path within 3 % (+1.5 %; seeds 1 and 3: -0.7, +1.6 %; before:
     -93 %, the hood's points agreeing on a length near zero). With the still mask off the
     hood's points stay and the path reads far short."""
     seq = tmp_path / "hooded"

@@ -401,6 +401,42 @@ def test_points_held_still_on_the_near_road_are_left_out_without_a_length():
     assert scale.still.outside(hood).all()
 
 
+def test_points_lost_and_taken_again_at_one_pixel_are_held_still():
+    """A timestamp's points: taken on the window's first frame and lost within it, so never
+    followed for a second, but taken at the same pixels again and again since 0 s (the
+    window's `retaken`): they are held still like points followed for a second, and their
+    cells are left out of the road after three windows. The same points without a streak,
+    or that moved by more than a pixel before they were lost, are not held."""
+    cam = CameraModel(np.array([[F, 0, 620.0], [0, F, 190.0], [0, 0, 1]]), 1240, 376)
+    cfg = SpeedConfig(enabled=True)
+    cfg.plane.min_texture_along = 0.0
+    gx, gy = np.meshgrid(np.arange(420, 820, 40.0), np.arange(330, 370, 16.0))
+    stamp = np.c_[gx.ravel(), gy.ravel()].astype(np.float32)
+    n = ground_normal(math.radians(1.0))
+    c = np.cross(np.array([1.0, 0.0, 0.0]), n)
+    prior = WindowPrior(n, np.eye(3))
+    empty = np.zeros((0, 2))
+
+    def window(scale, t0, retaken, moved=0.0):
+        end = stamp + np.float32(moved)
+        road = RoadCorrespondences(stamp, end, np.ones((len(stamp), 3), np.float32),
+                                   np.zeros((0, 3), np.float32), np.full(len(stamp), 0.5),
+                                   stamp.copy(), np.full(len(stamp), t0),
+                                   np.full(len(stamp), retaken))
+        return scale.measure(np.eye(3), c, True, False, road, empty, empty, prior, t0,
+                             t0 + 0.1)
+
+    scale = RoadPlaneScale(cam, cfg, camera_height=1.65)
+    for k in range(3):
+        w = window(scale, 1.0 + 0.1 * k, retaken=0.0)
+        assert len(w.held_xy) == len(stamp) and np.all(w.held_since == 0.0)
+        scale.accept(w, prior)
+    assert not scale.still.outside(stamp).any()
+    fresh = RoadPlaneScale(cam, cfg, camera_height=1.65)
+    assert len(window(fresh, 1.0, retaken=math.nan).held_xy) == 0
+    assert len(window(fresh, 1.0, retaken=0.0, moved=1.5).held_xy) == 0
+
+
 def test_retry_turns_on_once_half_the_recent_windows_have_no_length():
     """`lk_retry = "auto"`: nine windows with a length and a standing camera leave it off;
     five of the last ten moving windows without a length turn it on for the rest of the run;

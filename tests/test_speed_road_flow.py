@@ -4,6 +4,7 @@ import cv2
 import numpy as np
 
 from dashvo.speed.road_flow import RoadFlow, structure_tensors, texture_along
+from dashvo.speed.still_mask import STILL_HELD_S, STILL_RETAKEN, RetakenSpots
 
 
 def _texture(h=240, w=320, seed=0):
@@ -27,7 +28,7 @@ def test_points_follow_a_known_shift_through_a_window_and_carry_on():
     shift = np.array([1.5, 2.25])
     for k in range(4):  # window of three frame steps
         flow.track(_shifted(base, *(k * shift)))
-    start, end, tensors, frac, _, _ = flow.close_window()
+    start, end, tensors, frac, *_ = flow.close_window()
     assert np.all(frac == 1.0)  # none lost on this texture
     assert len(start) >= 30 and tensors.shape == (len(start), 3)
     assert np.all(mask[start[:, 1].astype(int), start[:, 0].astype(int)])
@@ -169,3 +170,64 @@ def test_points_keep_where_and_when_they_were_taken_and_go_when_dropped():
         flow.track(_shifted(base, *(k * shift)), 0.1 * k)
     third = flow.close_window()
     assert len(third.start) >= 10 and np.all(third.start[:, 0] >= 160 - 1.0)
+
+
+def test_a_pixel_taken_again_and_again_for_a_second_is_reported_with_its_streak():
+    """A corner taken at one pixel (within a pixel's jitter) STILL_RETAKEN times over
+    STILL_HELD_S is reported with the time its streak began; one that drifts by more than a
+    pixel a take, or comes back after a gap of over STILL_HELD_S, is not."""
+    spots = RetakenSpots(100, 80)
+    still = np.array([[30.0, 40.0]])
+    times = np.arange(0.0, 1.5, 0.15)
+    for k, t in enumerate(times):
+        jitter = np.array([[0.4 * (-1) ** k, 0.3]])
+        again = spots.take(still + jitter, t)
+        if k + 1 >= STILL_RETAKEN and t >= STILL_HELD_S:
+            assert again[0] == 0.0
+        else:
+            assert np.isnan(again[0])
+    drifting = RetakenSpots(100, 80)
+    for k, t in enumerate(times):  # 1.5 px a take: a slow road texture, not an overlay
+        assert np.isnan(drifting.take(np.array([[20.0 + 1.5 * k, 40.0]]), t)[0])
+    sparse = RetakenSpots(100, 80)
+    for t in (0.0, 1.2, 2.4, 3.6):  # taken again only after more than STILL_HELD_S
+        assert np.isnan(sparse.take(still, t)[0])
+    assert spots.take(np.zeros((0, 2)), 2.0).shape == (0,)
+
+
+def test_corners_lost_and_taken_again_at_one_pixel_are_marked_retaken():
+    """A still overlay over flowing texture whose points are lost every window (here let go,
+    as Lucas-Kanade loses a timestamp's glyphs where the road flows behind them): its corners
+    are taken again at the same pixels window after window, and RoadFlow marks the points
+    taken there, once the streak is a second old, with the time it began. Corners of the
+    flowing texture are not marked."""
+    base = _texture(seed=5)
+    h, w = base.shape
+    overlay = np.zeros_like(base)
+    overlay[150:170, 60:260] = 0
+    for x in range(70, 250, 30):  # white squares with a black rim: strong corners
+        cv2.rectangle(overlay, (x, 154), (x + 14, 166), 255, -1)
+    on_overlay = np.zeros(base.shape, bool)
+    on_overlay[150:170, 60:260] = True
+    mask = np.zeros(base.shape, bool)
+    mask[100:200, 20:300] = True
+    flow = RoadFlow(w, h, max_points=60)
+    flow.set_region(mask)
+    marked = []
+    t = 0.0
+    for window in range(12):
+        flow.set_region(mask, drop=on_overlay)
+        for _ in range(3):
+            img = _shifted(base, 0.0, 4.0 * t * 20)  # the texture flows down 4 px a frame
+            img[on_overlay] = overlay[on_overlay]
+            flow.track(img, t)
+            t += 0.05
+        tracks = flow.close_window()
+        if window >= 8:
+            marked.append((tracks.origin, tracks.retaken))
+    origins = np.vstack([o for o, _ in marked])
+    retaken = np.concatenate([r for _, r in marked])
+    on = on_overlay[np.rint(origins[:, 1]).astype(int), np.rint(origins[:, 0]).astype(int)]
+    assert np.isfinite(retaken[on]).sum() >= 0.5 * on.sum() > 0
+    assert np.isfinite(retaken[~on]).sum() <= 0.05 * (~on).sum()
+    assert np.all(retaken[np.isfinite(retaken)] <= t - STILL_HELD_S)

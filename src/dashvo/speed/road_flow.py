@@ -21,6 +21,7 @@ import cv2
 import numpy as np
 
 from dashvo.speed.region import grid_index
+from dashvo.speed.still_mask import RetakenSpots
 
 _CRITERIA = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)
 
@@ -30,7 +31,9 @@ class WindowTracks(NamedTuple):
     frame each was followed to (M, 2) float32, their structure tensors where they were taken
     (M, 3) float32 (see `structure_tensors`), and the share of the window each spans (M,):
     1 for the points followed to its end, which come first. `origin` (M, 2) float32: where
-    each point was taken (windows before, for the points carried on), at time `taken` (M,) s."""
+    each point was taken (windows before, for the points carried on), at time `taken` (M,) s.
+    `retaken` (M,) s: for a point taken at a pixel where corners were taken again and again
+    (`still_mask.RetakenSpots`), the time that began; NaN for the others."""
 
     start: np.ndarray
     end: np.ndarray
@@ -38,6 +41,7 @@ class WindowTracks(NamedTuple):
     fraction: np.ndarray
     origin: np.ndarray
     taken: np.ndarray
+    retaken: np.ndarray
 
 
 class RoadFlow:
@@ -69,7 +73,7 @@ class RoadFlow:
         self.origin = np.zeros((0, 2), np.float32)  # where each point was taken
         self.taken = np.zeros(0, np.float64)  # and when (s)
         # points lost within this window: start, last position, frames followed, tensor,
-        # origin, time taken
+        # origin, time taken, retaken
         self._lost: list[tuple[np.ndarray, ...]] = []
         self._times: list[float] = []  # the window's frame times so far (its first frame's on)
         self._frames = 0  # frames tracked
@@ -78,6 +82,8 @@ class RoadFlow:
         self._prev: np.ndarray | None = None
         self._seed_pending = True
         self._drop: np.ndarray | None = None  # (H, W) bool: points there go at the next frame
+        self._spots = RetakenSpots(width, height)
+        self.retaken = np.zeros(0, np.float64)  # see WindowTracks
 
     def set_prediction(self, H: np.ndarray | None) -> None:
         """Where road points go from one frame to the next: a (3, 3) pixel homography (the
@@ -124,21 +130,23 @@ class RoadFlow:
         last position, with the share of the window's time they span. That frame opens the
         next window."""
         starts, ends, tensors = [self.start], [self.pts], [self.tensor]
-        origins, taken = [self.origin], [self.taken]
+        origins, taken, retaken = [self.origin], [self.taken], [self.retaken]
         fracs = [np.ones(len(self.pts))]
         times = np.asarray(self._times)
         span = times[-1] - times[0] if len(times) > 1 else 0.0
-        for start, end, age, tensor, origin, t in self._lost if span > 0 else []:
+        for start, end, age, tensor, origin, t, again in self._lost if span > 0 else []:
             starts.append(start)
             ends.append(end)
             tensors.append(tensor)
             fracs.append((times[age] - times[0]) / span)
             origins.append(origin)
             taken.append(t)
+            retaken.append(again)
         out = WindowTracks(np.vstack(starts).astype(np.float32),
                            np.vstack(ends).astype(np.float32),
                            np.vstack(tensors).astype(np.float32), np.concatenate(fracs),
-                           np.vstack(origins).astype(np.float32), np.concatenate(taken))
+                           np.vstack(origins).astype(np.float32), np.concatenate(taken),
+                           np.concatenate(retaken))
         self.start = self.pts.copy()
         self.age = np.zeros(len(self.pts), np.int64)
         self._lost = []
@@ -158,6 +166,7 @@ class RoadFlow:
         self.pts, self.start, self.vel = self.pts[keep], self.start[keep], self.vel[keep]
         self.tensor, self.age = self.tensor[keep], self.age[keep]
         self.origin, self.taken = self.origin[keep], self.taken[keep]
+        self.retaken = self.retaken[keep]
 
     def _follow(self, prev: np.ndarray, image: np.ndarray) -> None:
         x0, y0, x1, y1 = self._roi
@@ -191,7 +200,7 @@ class RoadFlow:
         if self.partial and lost_here.any():  # as far as they were followed in this window
             self._lost.append((self.start[lost_here], self.pts[lost_here], self.age[lost_here],
                                self.tensor[lost_here], self.origin[lost_here],
-                               self.taken[lost_here]))
+                               self.taken[lost_here], self.retaken[lost_here]))
         self.vel = p1 - self.pts
         self.pts = p1.astype(np.float32)
         self._keep(good)
@@ -263,6 +272,7 @@ class RoadFlow:
         self.age = np.concatenate([self.age, np.zeros(len(new), np.int64)])
         self.origin = np.vstack([self.origin, new])
         self.taken = np.concatenate([self.taken, np.full(len(new), time)])
+        self.retaken = np.concatenate([self.retaken, self._spots.take(new, time)])
         self.tensor = np.vstack([self.tensor, structure_tensors(image, new)]).astype(np.float32)
 
     def _neighbour_velocity(self, new: np.ndarray, k: int = 5) -> np.ndarray:

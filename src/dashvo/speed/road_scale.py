@@ -143,7 +143,8 @@ class RoadPlaneScale:
                                        np.ones(0))
         tracks = self.flow.close_window()
         return RoadCorrespondences(tracks.start, tracks.end, tracks.tensor, vo_tensor,
-                                   tracks.fraction, tracks.origin, tracks.taken)
+                                   tracks.fraction, tracks.origin, tracks.taken,
+                                   tracks.retaken)
 
     # -- per window -----------------------------------------------------------------------
 
@@ -491,6 +492,13 @@ class RoadPlaneScale:
                 drift = np.linalg.norm(road.end[keep] - road.origin[keep], axis=1)
                 held = ((road.fraction[keep] == 1.0) & (t1 - since >= STILL_HELD_S)
                         & (drift < STILL_DRIFT_PX))
+                if road.retaken is not None:
+                    # or lost, and taken again and again at the pixel where it stayed put
+                    again = road.retaken[keep]
+                    with np.errstate(invalid="ignore"):  # NaN: not taken again
+                        again_held = (t1 - again >= STILL_HELD_S) & (drift < STILL_DRIFT_PX)
+                    since = np.where(again_held & ~held, again, since)
+                    held |= again_held
         if p.vo_features and len(vo_start):
             keep = self._off_overlays(vo_start)
             parts0.append(np.asarray(vo_start, dtype=np.float64)[keep])

@@ -26,6 +26,11 @@ STILL_VOTES = 3
 STILL_NEAR_H = 8.0
 STILL_HELD_S = 1.0
 STILL_DRIFT_PX = 1.0
+# A point that is lost and taken again at the same pixel (within STILL_DRIFT_PX) this many
+# times over STILL_HELD_S, while the camera moved, is seen to stand still too: a timestamp's
+# glyphs are the strongest corners of the road region, and the road that flows behind them
+# makes Lucas-Kanade lose them within a window, so they are never held for a second.
+STILL_RETAKEN = 3
 
 
 class StillMask:
@@ -59,3 +64,45 @@ class StillMask:
         if not still.any():
             return np.ones(len(xy), bool)
         return ~still[grid_index(xy, still.shape, self.cell)]
+
+
+class RetakenSpots:
+    """Where corners were taken, pixel by pixel, to see a corner taken again and again at the
+    same pixel: a streak per pixel (its first and last take, s, and the takes in it), joined
+    by a take within STILL_DRIFT_PX of it while its last take is under STILL_HELD_S old."""
+
+    def __init__(self, width: int, height: int):
+        self._since = np.full((height, width), np.nan, np.float32)
+        self._last = np.full((height, width), np.nan, np.float32)
+        self._count = np.zeros((height, width), np.uint8)
+
+    def take(self, xy: np.ndarray, time: float) -> np.ndarray:
+        """Record corners (K, 2) px taken at `time` (s); returns (K,) s, for each the time its
+        streak began if its pixel has now been taken STILL_RETAKEN times or more over
+        STILL_HELD_S or more, else NaN."""
+        if len(xy) == 0:
+            return np.zeros(0)
+        h, w = self._count.shape
+        xi = np.clip(np.rint(xy[:, 0]).astype(np.int64), 0, w - 1)
+        yi = np.clip(np.rint(xy[:, 1]).astype(np.int64), 0, h - 1)
+        r = int(math.floor(STILL_DRIFT_PX))
+        dy, dx = (a.ravel() for a in np.mgrid[-r:r + 1, -r:r + 1])
+        ny = np.clip(yi[:, None] + dy, 0, h - 1)
+        nx = np.clip(xi[:, None] + dx, 0, w - 1)
+        with np.errstate(invalid="ignore"):  # NaN: never taken
+            live = self._last[ny, nx] >= time - STILL_HELD_S
+        # a take joins the earliest live streak near it (the streak stays where it began,
+        # so a corner that drifts leaves it), or begins its own
+        since = np.where(live, self._since[ny, nx], np.inf)
+        j = np.argmin(since, axis=1)
+        rows = np.arange(len(xy))
+        joined = live[rows, j]
+        cy = np.where(joined, ny[rows, j], yi)
+        cx = np.where(joined, nx[rows, j], xi)
+        count = np.where(joined, self._count[cy, cx].astype(np.int64) + 1, 1)
+        began = np.where(joined, since[rows, j], time)
+        self._since[cy, cx] = began
+        self._last[cy, cx] = time
+        self._count[cy, cx] = np.minimum(count, 255)
+        again = (count >= STILL_RETAKEN) & (time - began >= STILL_HELD_S)
+        return np.where(again, began, np.nan).astype(np.float64)

@@ -38,6 +38,9 @@ class RoadCorrespondences:
     # where each point was taken (M, 2) px and when (M,) s: None when not known
     origin: np.ndarray | None = None
     taken: np.ndarray | None = None
+    # since when corners had been taken again and again at each point's origin (M,) s, NaN
+    # for the others (see `still_mask.RetakenSpots`): None when not known
+    retaken: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
