@@ -179,8 +179,8 @@ def test_a_pixel_taken_again_and_again_for_a_second_is_reported_with_its_streak(
     spots = RetakenSpots(100, 80)
     still = np.array([[30.0, 40.0]])
     times = np.arange(0.0, 1.5, 0.15)
-    for k, t in enumerate(times):
-        jitter = np.array([[0.4 * (-1) ** k, 0.3]])
+    for k, t in enumerate(times):  # a pixel either way of the first take's, now and then
+        jitter = np.array([[(0.0, 1.2, -0.6, 0.4)[k % 4], (0.0, -0.7, 1.1)[k % 3]]])
         again = spots.take(still + jitter, t)
         if k + 1 >= STILL_RETAKEN and t >= STILL_HELD_S:
             assert again[0] == 0.0

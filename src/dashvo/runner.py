@@ -113,8 +113,9 @@ def _process_frames(source: FrameSource, vo: VisualOdometry,
 
 @contextlib.contextmanager
 def single_threaded_blas() -> Iterator[None]:
-    """A context in which the BLAS (NumPy's OpenBLAS) runs on the calling thread alone, for
-    the whole process; the limit it had comes back on leaving normally.
+    """A context (or decorator: run_pipeline runs in it) in which the BLAS (NumPy's
+    OpenBLAS) runs on the calling thread alone, for the whole process; the limit it had
+    comes back on leaving normally.
 
     Its own pool (a thread per core) only competes with the pipeline's threads for the
     cores: its matrices in a run are small (the essential matrix's samples, the road's
@@ -128,6 +129,7 @@ def single_threaded_blas() -> Iterator[None]:
     limiter.restore_original_limits()
 
 
+@single_threaded_blas()
 def run_pipeline(input_path: str | os.PathLike, config: Config,
                  camera_file: str | os.PathLike | None = None,
                  fov_deg: float | None = None, fps: float | None = None,
@@ -140,52 +142,51 @@ def run_pipeline(input_path: str | os.PathLike, config: Config,
     sees every frame after the pipeline has processed it (a viewer, the report's frames).
     With `rotation_prior` (the input's gyro) each motion window uses its rotation
     (`config.imu`, dashvo.motion.prior_motion)."""
-    with single_threaded_blas():
-        source = open_source(os.fspath(input_path), config.input.process_width, fps,
-                             realtime=config.input.realtime)
-        camera = resolve_camera(source, camera_file, fov_deg)
-        cam = camera.scaled(source.out_width, source.out_height)
-        stage = speed_factory(cam) if speed_factory else None
-        scale: RoadPlaneScale | None = None
-        speed: FrameSpeedSource | None = None
-        if isinstance(stage, RoadPlaneScale):
-            scale = stage
-        elif stage is not None:
-            speed = stage
-        imu = GyroPriorSession(rotation_prior, config.imu) if rotation_prior is not None else None
-        vo = VisualOdometry(cam, config, speed, source.fps, scale=scale, imu=imu)
-        total = source.frame_count
-        limit = config.input.max_frames or None
-        if limit and total:
-            total = min(total, limit)
-        start = time.perf_counter()
-        try:
-            n = _process_frames(source, vo, observers, limit, progress, total)
-        except BaseException:
-            vo.close()  # the worker threads end with the run, whatever ended it
-            raise
-        wall = time.perf_counter() - start
-        if n < config.input.min_frames:
-            vo.close()
-            raise TrackingError(f"{input_path} has {n} frame{'s' if n != 1 else ''}; the "
-                                f"pipeline needs at least {config.input.min_frames}")
-        if vo.max_live == 0:
-            vo.close()
-            raise TrackingError(f"{input_path}: no feature found in any frame (blank or "
-                                "featureless footage)")
-        records = vo.finish()
-        t = vo.times
-        stage_s = {"track": t.track, "detect": t.detect, "motion": t.motion,
-                   "motion_wait": t.motion_wait, "speed": t.speed}
-        warnings = _warnings(source, camera, vo, stage)
-        unit = "m" if stage is not None and stage.metric else "unit-free"
-        report = None
-        if imu is not None:
-            warnings.extend(imu.warnings)
-            report = imu.report(config.imu.use)
-        return PipelineResult(source, cam, config, records, vo.gaps, dict(vo.motion_counts),
-                              stage_s, wall, vo.max_live, vo.interval, warnings, stage,
-                              vo.speed_samples, vo.pitch_from_motion_deg, unit, report)
+    source = open_source(os.fspath(input_path), config.input.process_width, fps,
+                         realtime=config.input.realtime)
+    camera = resolve_camera(source, camera_file, fov_deg)
+    cam = camera.scaled(source.out_width, source.out_height)
+    stage = speed_factory(cam) if speed_factory else None
+    scale: RoadPlaneScale | None = None
+    speed: FrameSpeedSource | None = None
+    if isinstance(stage, RoadPlaneScale):
+        scale = stage
+    elif stage is not None:
+        speed = stage
+    imu = GyroPriorSession(rotation_prior, config.imu) if rotation_prior is not None else None
+    vo = VisualOdometry(cam, config, speed, source.fps, scale=scale, imu=imu)
+    total = source.frame_count
+    limit = config.input.max_frames or None
+    if limit and total:
+        total = min(total, limit)
+    start = time.perf_counter()
+    try:
+        n = _process_frames(source, vo, observers, limit, progress, total)
+    except BaseException:
+        vo.close()  # the worker threads end with the run, whatever ended it
+        raise
+    wall = time.perf_counter() - start
+    if n < config.input.min_frames:
+        vo.close()
+        raise TrackingError(f"{input_path} has {n} frame{'s' if n != 1 else ''}; the pipeline "
+                            f"needs at least {config.input.min_frames}")
+    if vo.max_live == 0:
+        vo.close()
+        raise TrackingError(f"{input_path}: no feature found in any frame (blank or "
+                            "featureless footage)")
+    records = vo.finish()
+    t = vo.times
+    stage_s = {"track": t.track, "detect": t.detect, "motion": t.motion,
+               "motion_wait": t.motion_wait, "speed": t.speed}
+    warnings = _warnings(source, camera, vo, stage)
+    unit = "m" if stage is not None and stage.metric else "unit-free"
+    report = None
+    if imu is not None:
+        warnings.extend(imu.warnings)
+        report = imu.report(config.imu.use)
+    return PipelineResult(source, cam, config, records, vo.gaps, dict(vo.motion_counts),
+                          stage_s, wall, vo.max_live, vo.interval, warnings, stage,
+                          vo.speed_samples, vo.pitch_from_motion_deg, unit, report)
 
 
 def _warnings(source: FrameSource, camera: CameraModel, vo: VisualOdometry,

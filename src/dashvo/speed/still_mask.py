@@ -83,8 +83,7 @@ class RetakenSpots:
         if len(xy) == 0:
             return np.zeros(0)
         h, w = self._count.shape
-        xi = np.clip(np.rint(xy[:, 0]).astype(np.int64), 0, w - 1)
-        yi = np.clip(np.rint(xy[:, 1]).astype(np.int64), 0, h - 1)
+        yi, xi = grid_index(xy, (h, w))
         r = int(math.floor(STILL_DRIFT_PX))
         dy, dx = (a.ravel() for a in np.mgrid[-r:r + 1, -r:r + 1])
         ny = np.clip(yi[:, None] + dy, 0, h - 1)
