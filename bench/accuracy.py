@@ -93,10 +93,12 @@ def heading_errors(ref_poses: np.ndarray, est_poses: np.ndarray) -> tuple[float,
     return float(d[-1]), float(d.max())
 
 
-def _evaluate(ref: Trajectory, est: Trajectory, align: str) -> EvaluationResult:
+def _evaluate(ref: Trajectory, est: Trajectory, align: str,
+              skip_fill: bool = False) -> EvaluationResult:
     """dashvo's evaluation (association as `dashvo evaluate`: by index for a reference
-    without times) with the given alignment."""
-    return evaluate_trajectories(ref, est, EvalOptions(align=align, by_index=ref.times is None))
+    without times) with the given alignment; `skip_fill` as `dashvo evaluate --skip-fill`."""
+    return evaluate_trajectories(ref, est, EvalOptions(align=align, by_index=ref.times is None,
+                                                       skip_fill=skip_fill))
 
 
 def unit_free_metrics(ref: Trajectory, est: Trajectory) -> dict:
@@ -124,13 +126,27 @@ def metric_metrics(ref: Trajectory, est: Trajectory) -> dict:
     """Figures of a metric trajectory against a metric reference: `path_err_pct` (signed, of
     the estimate's path length against the reference's), the KITTI metric on the unaligned
     poses (`t_err_pct`, `r_err_deg_100m`: NaN when the path is shorter than 100 m;
-    `kitti_segments`), `ate_se3_m` (rigid alignment) and the heading errors."""
+    `kitti_segments`), `ate_se3_m` (rigid alignment) and the heading errors. Where the
+    reference begins or ends with a constant-motion fill (`dashvo.evaluation.reference_fill`:
+    KITTI 00's first 14 poses), `path_err_measured_pct` and `t_err_measured_pct` are the
+    same figures without it (NaN without a fill), and `fill_poses` the poses left out."""
     raw = _evaluate(ref, est, "none")
     se3 = _evaluate(ref, est, "se3")
     ref_len = path_length(raw.ref_poses[:, :3, 3])
     est_len = path_length(raw.est_poses[:, :3, 3])
     change, worst = heading_errors(raw.ref_poses, raw.est_poses)
+    measured = _evaluate(ref, est, "none", skip_fill=True) if raw.reference_fill else None
+    m_path, m_terr, left_out = math.nan, math.nan, 0
+    if measured is not None and measured.kept_pairs is not None:
+        m_ref = path_length(measured.ref_poses[:, :3, 3])
+        m_est = path_length(measured.est_poses[:, :3, 3])
+        m_path = 100.0 * (m_est / m_ref - 1.0) if m_ref > 0 else math.nan
+        m_terr = measured.kitti.t_err_pct
+        left_out = raw.n_pairs - measured.n_pairs
     return {
+        "path_err_measured_pct": m_path,
+        "t_err_measured_pct": m_terr,
+        "fill_poses": left_out,
         "path_err_pct": 100.0 * (est_len / ref_len - 1.0) if ref_len > 0 else math.nan,
         "path_m": est_len,
         "ref_path_m": ref_len,
@@ -208,6 +224,11 @@ COLUMNS = (
            f"metric run (--camera-height {KITTI_HEIGHT_M}): path length error vs ground truth"),
     Column("t_err_pct", "t_err%", "{:.2f}",
            "metric run: KITTI t_err, unaligned (n/a: path under 100 m)"),
+    Column("path_err_measured_pct", "len%m", "{:+.1f}",
+           "metric run: len% without the ground truth's constant-motion fill at its start "
+           "(KITTI 00: poses 0-13, snippet_a: 0-11 repeat one motion exactly; not measured)"),
+    Column("t_err_measured_pct", "t_err%m", "{:.2f}",
+           "metric run: t_err% without that fill (KITTI's first frames every 10 after it)"),
     Column("r_err_deg_100m", "r_err", "{:.2f}",
            "metric run: KITTI r_err, deg/100 m, unaligned"),
     Column("ate_se3_m", "ATEse3", "{:.2f}", "metric run: SE3 (rigid) aligned ATE RMS (m)"),
@@ -236,7 +257,8 @@ COLUMNS = (
 # which columns each run fills
 VARIANT_COLUMNS = {
     ("kitti", "unit-free"): ("ate_pct", "heading_change_err_deg", "heading_max_err_deg"),
-    ("kitti", "metric"): ("path_err_pct", "t_err_pct", "r_err_deg_100m", "ate_se3_m",
+    ("kitti", "metric"): ("path_err_pct", "t_err_pct", "path_err_measured_pct",
+                          "t_err_measured_pct", "r_err_deg_100m", "ate_se3_m",
                           "speed_med_rel_err_pct", "speed_corr"),
     ("gopro", "path"): ("gps_rms_m", "imu_heading_rms_deg"),
     ("gopro", "speed"): ("gps_speed_corr",),

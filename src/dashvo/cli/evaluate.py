@@ -40,6 +40,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="RPE step (default 1)")
     p.add_argument("--delta-unit", choices=["frames", "m"], default="frames",
                    help="unit of --delta (default frames)")
+    p.add_argument("--skip-fill", action="store_true",
+                   help="leave out the reference's constant-motion fill at its start or end "
+                        "(poses that repeat one motion exactly: filled in, not measured; "
+                        "KITTI 00 begins with 14) and evaluate from the first measured pose")
     p.add_argument("--json", metavar="FILE", help="write the results as JSON")
     p.add_argument("--plot", metavar="DIR", help="write plots (PNG) into DIR")
     p.add_argument("--overwrite", action="store_true", help="replace existing output files")
@@ -48,6 +52,19 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def _f(v: float, nd: int = 4) -> str:
     return "n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.{nd}f}"
+
+
+def fill_lines(d: dict) -> list[str]:
+    """What `EvaluationResult.to_dict()` says of the reference's constant-motion fill."""
+    spans = d.get("reference_fill") or []
+    if not spans:
+        return []
+    where = ", ".join(f"{s['first']}-{s['last']}" for s in spans)
+    kept = d.get("kept_pairs")
+    tail = (f"pairs {kept[0]}-{kept[1] - 1} evaluated (--skip-fill)" if kept
+            else "--skip-fill evaluates without it")
+    return [f"reference: pairs {where} repeat one motion exactly (a constant-velocity fill, "
+            f"not a measurement); {tail}"]
 
 
 def format_table(d: dict) -> str:
@@ -59,6 +76,7 @@ def format_table(d: dict) -> str:
         f"alignment: {d['align']}"
         + (f" on the first {d['align_frames']} pairs" if d["align_frames"] else "")
         + f", scale {_f(d['alignment']['scale'], 6)}; sim3 scale {_f(d['sim3_scale'], 6)}",
+        *fill_lines(d),
         "",
         "ATE (m)      rmse      mean    median       std       min       max",
         "         " + "".join(f"{_f(a[x]):>10}" for x in
@@ -109,7 +127,7 @@ def run(args: argparse.Namespace) -> int:
     ref_times = read_times(args.ref_times) if args.ref_times else shared
     opts = EvalOptions(align=args.align, align_frames=args.align_frames, by_index=args.by_index,
                        t_max_diff=args.t_max_diff, t_offset=args.t_offset, delta=args.delta,
-                       delta_unit=args.delta_unit)
+                       delta_unit=args.delta_unit, skip_fill=args.skip_fill)
     result = evaluate_files(args.estimate, args.reference, opts, args.est_format,
                             args.ref_format, est_times, ref_times, args.fps)
     if args.plot:

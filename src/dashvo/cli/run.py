@@ -86,6 +86,10 @@ def _report(result: RunResult, out: Path) -> None:
         print(f"vs ground truth ({ev.options.align}-aligned): ATE rmse {_f(ate.rmse)}, max "
               f"{_f(ate.max)}; sim3 scale {_f(ev.sim3_scale)}"
               + (f"; KITTI t_err {_f(t_err, 2)}%" if _f(t_err) != "n/a" else ""))
+        if ev.reference_fill:
+            spans = ", ".join(f"{s.first}-{s.last}" for s in ev.reference_fill)
+            print(f"  the ground truth's poses {spans} repeat one motion exactly (filled in, "
+                  "not measured): `dashvo evaluate --skip-fill` evaluates without them")
     gps = result.gps
     if gps is not None and gps.rms_m is not None:
         print(f"vs GPS: RMS {_f(gps.rms_m, 2)} m, max {_f(gps.figure('max_m'), 2)} m, scale "

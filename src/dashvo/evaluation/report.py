@@ -17,6 +17,7 @@ from dashvo.evaluation.association import associate_by_index, associate_by_time,
 from dashvo.evaluation.ate import ate
 from dashvo.evaluation.kitti import kitti_odometry
 from dashvo.evaluation.plots import plot_all
+from dashvo.evaluation.reference_fill import filled_spans, measured_range
 from dashvo.evaluation.result import EvalOptions, EvaluationResult
 from dashvo.evaluation.rpe import rpe
 from dashvo.evaluation.stats import spread
@@ -54,7 +55,10 @@ def _associate(ref: Trajectory, est: Trajectory, o: EvalOptions) -> tuple[np.nda
 
 def evaluate_trajectories(ref: Trajectory, est: Trajectory,
                           options: EvalOptions | None = None) -> EvaluationResult:
-    """Pair `est` with `ref`, align, and compute ATE, RPE and the KITTI metric."""
+    """Pair `est` with `ref`, align, and compute ATE, RPE and the KITTI metric. The spans
+    of the paired reference that repeat one motion (`reference_fill`) are reported; with
+    `options.skip_fill` those at its ends are left out and both trajectories start at the
+    first pair kept."""
     o = options or EvalOptions()
     for name, tr in (("reference", ref), ("estimate", est)):
         if len(tr) < 3:
@@ -62,6 +66,18 @@ def evaluate_trajectories(ref: Trajectory, est: Trajectory,
     i_ref, i_est, how = _associate(ref, est, o)
     G = ref.poses[i_ref]
     P = est.poses[i_est]
+    fill = filled_spans(G)
+    kept: tuple[int, int] | None = measured_range(len(G), fill) if o.skip_fill else None
+    if kept == (0, len(G)):
+        kept = None
+    if kept is not None:
+        if kept[1] - kept[0] < 3:
+            raise FormatError(f"{kept[1] - kept[0]} pairs are left outside the reference's "
+                              "constant-motion fill; evaluation needs at least 3")
+        i_ref, i_est = i_ref[kept[0]:kept[1]], i_est[kept[0]:kept[1]]
+        # both start where the measured reference starts, as a run started there would
+        G = np.linalg.inv(G[kept[0]]) @ G[kept[0]:kept[1]]
+        P = np.linalg.inv(P[kept[0]]) @ P[kept[0]:kept[1]]
     if o.align in (AlignMode.SIM3, AlignMode.SCALE):
         for name, X in (("reference", G[:, :3, 3]), ("estimate", P[:, :3, 3])):
             if spread(X) < MIN_SPREAD:
@@ -81,7 +97,8 @@ def evaluate_trajectories(ref: Trajectory, est: Trajectory,
         times = ref.times[i_ref]
     else:
         times = est.times[i_est] if est.times is not None else ref.frame_ids[i_ref].astype(float)
-    return EvaluationResult(o, how, len(ref), len(est), al, scale, a, r, k, times, G, Pa)
+    return EvaluationResult(o, how, len(ref), len(est), al, scale, a, r, k, times, G, Pa,
+                            reference_fill=fill, kept_pairs=kept)
 
 
 def evaluate_files(est_path: str | os.PathLike, ref_path: str | os.PathLike,

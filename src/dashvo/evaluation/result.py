@@ -13,6 +13,7 @@ import numpy as np
 from dashvo.evaluation.alignment import AlignMode
 from dashvo.evaluation.ate import ATEResult
 from dashvo.evaluation.kitti import KittiResult
+from dashvo.evaluation.reference_fill import FilledSpan
 from dashvo.evaluation.rpe import RPEResult
 from dashvo.trajectory.align import Alignment
 
@@ -28,6 +29,8 @@ class EvalOptions:
     t_offset: float = 0.0
     delta: float = 1.0
     delta_unit: str = "frames"
+    # leave out the reference's constant-motion fill at its ends (`reference_fill`)
+    skip_fill: bool = False
 
     def __post_init__(self) -> None:
         self.align = AlignMode.of(self.align)
@@ -50,6 +53,10 @@ class EvaluationResult:
     ref_poses: np.ndarray  # (M, 4, 4)
     est_poses: np.ndarray  # (M, 4, 4) aligned
     plots: list[str] = field(default_factory=list)
+    # spans of the paired reference that repeat one motion (indices into all the pairs),
+    # and the pairs [start, stop) evaluated when some were left out (skip_fill)
+    reference_fill: list[FilledSpan] = field(default_factory=list)
+    kept_pairs: tuple[int, int] | None = None
 
     @property
     def n_pairs(self) -> int:
@@ -73,5 +80,7 @@ class EvaluationResult:
             "rpe": {"delta": r.delta, "unit": r.unit, "trans_m": r.trans.to_dict(),
                     "trans_pct": r.trans_pct.to_dict(), "rot_deg": r.rot_deg.to_dict()},
             "kitti": self.kitti.to_dict(),
+            "reference_fill": [sp.to_dict() for sp in self.reference_fill],
+            "kept_pairs": None if self.kept_pairs is None else list(self.kept_pairs),
             "plots": list(self.plots),
         }
