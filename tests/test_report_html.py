@@ -105,6 +105,10 @@ def test_kitti_report_opens_in_chromium(kitti_run, tmp_path):
     assert "<script src" not in text and "http://" not in text.replace(
         "http://www.w3.org/2000/svg", "")  # nothing to fetch: opens offline
     assert "Against ground truth" in text and "leaflet" not in text.lower()  # no GPS, no map
+    # KITTI 00's first 14 poses are a constant-motion fill, said beside the figures
+    assert "poses 0-13 repeat one motion exactly" in text
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["evaluation"]["reference_fill"][0]["last"] == 13
     assert "ground truth" in (out / "speed_reference.csv").read_text()
     _check_page(page, tmp_path, plots=2)  # path, speed with ground truth
     frames = json.loads((out / "frames/frames.json").read_text())["frames"]

@@ -282,6 +282,16 @@ def _fusion_section(s: dict) -> list[str]:
     ])]
 
 
+def _fill_rows(ev: dict) -> list[tuple[str, str]]:
+    """A row for the reference's constant-motion fill, where it has one."""
+    spans = ev.get("reference_fill") or []
+    if not spans:
+        return []
+    where = ", ".join(f"{sp['first']}-{sp['last']}" for sp in spans)
+    return [("reference fill", f"poses {where} repeat one motion exactly (filled in, not "
+                               "measured); dashvo evaluate --skip-fill leaves them out")]
+
+
 def _evaluation_section(run: RunFolder, s: dict) -> list[str]:
     parts: list[str] = []
     ev = s.get("evaluation") or {}
@@ -298,6 +308,7 @@ def _evaluation_section(run: RunFolder, s: dict) -> list[str]:
                 ("RPE translation", f"RMS {_fmt(rpe.get('rmse'), 2)} %"),
                 ("KITTI", f"t_err {_fmt(kitti.get('t_err_pct'), 2)} %, r_err "
                           f"{_fmt(kitti.get('r_err_deg_per_100m'), 3)} deg/100 m"),
+                *_fill_rows(ev),
             ]))
             for p in sorted((run.root / "evaluation").glob("*.png")):
                 parts.append(_image(p, cls="evalimg", alt=p.stem))
