@@ -73,6 +73,15 @@ def test_measured_motion_standing_still_and_planned_paths_are_not_fills():
     # a constant turn all along (a synthetic or planned path) has nothing measured to keep
     planned = _chain(np.tile([0.0, 0.01, 0.0], (80, 1)), np.tile([0.0, 0.0, 1.0], (80, 1)))
     assert filled_spans(planned) == []
+    # a precise, smooth measurement whose steps change by 3e-5 rad here and 1.2e-4 elsewhere:
+    # under the tolerance, but not an order of magnitude steadier than the rest
+    rng = np.random.default_rng(1)
+    rot = np.tile([0.0, 2e-3, 0.0], (120, 1)) + rng.normal(0.0, 7e-5, (120, 3))
+    rot[40:50] = rot[40] + rng.normal(0.0, 8e-6, (10, 3))
+    smooth = _chain(rot, np.tile([0.0, 0.0, 1.0], (120, 1)))
+    changes = np.linalg.norm(np.diff(rot, axis=0), axis=1)
+    assert changes[40:49].max() < 5e-5 < np.median(changes)
+    assert filled_spans(smooth) == []
 
 
 def _estimate_from(reference: np.ndarray, scale_in_fill: float, fill_steps: int) -> np.ndarray:

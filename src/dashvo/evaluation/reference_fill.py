@@ -27,6 +27,11 @@ from dashvo.trajectory.poses import rot_to_rotvec
 # by 1.4e-4 rad at the least.
 FILL_ROTATION_TOL_RAD = 5e-5
 FILL_MIN_STEPS = 5  # repeated steps in a row before they count as a fill
+# A fill stands out from the measured steps around it: their median change is at least this
+# many times the fill's largest (KITTI 00: 2.8e-3 against 5.3e-6). A smooth and precise
+# measurement (motion capture at 100 Hz) can change by less than the tolerance a step too,
+# but not by an order of magnitude less than it does elsewhere.
+FILL_CONTRAST = 10.0
 
 
 @dataclass(frozen=True)
@@ -62,7 +67,8 @@ def filled_spans(poses: np.ndarray, rotation_tol: float = FILL_ROTATION_TOL_RAD,
     """The spans of `poses` (N, 4, 4) camera-to-world where at least `min_steps` moving
     steps in a row turn by one rotation (each within `rotation_tol` rad of the step before).
     Standing still (no translation) is not a fill: it is measured as such. Empty when the
-    spans hold half of the steps or more (a planned path, not a measurement)."""
+    spans hold half of the steps or more (a planned path, not a measurement); a span is
+    kept only where the other steps change FILL_CONTRAST times more (their median)."""
     P = np.asarray(poses, dtype=np.float64)
     if len(P) < min_steps + 1:
         return []
@@ -85,7 +91,14 @@ def filled_spans(poses: np.ndarray, rotation_tol: float = FILL_ROTATION_TOL_RAD,
         k = j
     if 2 * sum(sp.steps for sp in spans) >= len(rot):
         return []
-    return spans
+    inside = np.zeros(len(d_rot), bool)
+    for sp in spans:  # the changes between the span's steps and at its two ends
+        inside[max(sp.first - 1, 0):sp.last] = True
+    rest = d_rot[~inside]
+    if not len(rest):
+        return []
+    elsewhere = float(np.median(rest))
+    return [sp for sp in spans if sp.max_change_rad * FILL_CONTRAST <= elsewhere]
 
 
 def measured_range(n: int, spans: list[FilledSpan]) -> tuple[int, int]:
