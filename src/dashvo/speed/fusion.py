@@ -174,6 +174,7 @@ def _forward(t: np.ndarray, z: np.ndarray, s: np.ndarray, q: float, r_scale: flo
     flat = _OUTLIER_SHARE / (10.0 * max(float(scale), 1e-9))  # outlier density
     ll = 0.0
     prev = None
+    run = 0  # measurements accepted since the pass began or last restarted
     for k in range(len(t)):
         if prev is not None and math.isfinite(v):
             P += q * max(t[k] - prev, 0.0)
@@ -186,11 +187,20 @@ def _forward(t: np.ndarray, z: np.ndarray, s: np.ndarray, q: float, r_scale: flo
                 nu = z[k] - v
                 ll += math.log((1 - _OUTLIER_SHARE) * math.exp(-0.5 * nu * nu / S)
                                / math.sqrt(2 * math.pi * S) + flat)
-            v, P, accepted, was_rejected, restart = _step(v, P, z[k], R, gate, pending,
-                                                          reset_after)
+            # a pass that has followed many windows needs more of them to agree before it
+            # gives them up (up to twice reset_after): begun on the good windows at the far
+            # end, the backward pass does not restart on the few bad ones a run can begin with
+            # (the hood's points before they are seen to stand still)
+            need = max(reset_after, min(run, 2 * reset_after))
+            v, P, accepted, was_rejected, restart = _step(v, P, z[k], R, gate, pending, need)
+            run = 1 if restart else run + int(accepted)
             if was_rejected:
                 rejected.append(k)
             elif restart and rejected:
+                # a jump of the speed (or a start on bad windows) is as unlikely as an
+                # outlier: without that cost a pass that restarts ties with one that rejects
+                ll += math.log(flat)
+                run = len(rejected) + 1
                 v, P = _replay(rows, t, z, s, q, r_scale, rejected + [k])
                 rejected.clear()
                 continue
