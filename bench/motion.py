@@ -60,10 +60,10 @@ def record_windows(drive: Path) -> list[tuple]:
         frames.append(self._frames_in_window)
         return keyframe(self, rec)
 
-    def spy(p0, p1, K, mcfg):
+    def spy(p0, p1, K, mcfg, context=None):
         end, n = frames[-2], frames[-1]
         windows.append((end - n, end, p0.copy(), p1.copy(), K.copy()))
-        return original(p0, p1, K, mcfg)
+        return original(p0, p1, K, mcfg, context)
 
     prior_motion.estimate_motion, pipeline.VisualOdometry._keyframe = spy, spy_keyframe
     try:

@@ -50,6 +50,10 @@ class DetectConfig:
     min_distance: float = 10.0  # px between a new corner and any live feature
     max_features: int = 200
     border: int = 12  # px kept clear at the image edges
+    # No features taken or kept where the road-plane scale sees the image stand still while
+    # the road flows past (the own hood, a timestamp: speed.plane.still_mask): they told the
+    # essential matrix the camera did not turn (FeatureTracker.exclude).
+    skip_still: bool = True
 
 
 @dataclass
@@ -100,6 +104,20 @@ class MotionConfig:
     sideways_ratio: float = 2.0  # |tx| > ratio * |tz|: sideways, translation set to zero
     allow_reverse: bool = False  # accept backward translation (else flipped to forward)
     max_rotation_deg: float = 30.0  # rotation larger than this between estimates: rejected
+    # A window whose rotation turns more than `continuity_rotation_deg` away from the last
+    # window's, or whose direction of travel swings more than `continuity_direction_deg`
+    # (neither a car nor a walker's camera changes its motion that much in one window), is
+    # solved again from the last window's motion; that answer is taken where it explains the
+    # window's points nearly as well (its median squared Sampson error within
+    # `continuity_error_ratio` times the essential matrix's) or within the trackers' noise
+    # (median Sampson error within `continuity_fit_px`). A scene dominated by one plane (a
+    # wall beside the road, the rest hidden by a wiper) can fit a sideways move with a
+    # compensating turn better than the true motion: 12 deg of yaw too much in one window of
+    # a synthetic drive with a wiper (README). continuity_error_ratio = 0: off.
+    continuity_rotation_deg: float = 5.0
+    continuity_direction_deg: float = 30.0
+    continuity_error_ratio: float = 2.0
+    continuity_fit_px: float = 0.5
     # Which of the window's features the robust fit sees. "bucket": at most `bucket_max` per
     # square bucket, the bucket's side the spacing the window's N features would have if they
     # were spread evenly over their bounding box (sqrt(area / N)), so a dense cluster on one
@@ -225,6 +243,11 @@ class Config:
                               f"{m.estimator!r}")
         if m.lmeds_hypotheses < 0:
             raise ConfigError("motion.lmeds_hypotheses must be 0 (OpenCV's count) or more")
+        if not (0 < m.continuity_rotation_deg <= 180 and 0 < m.continuity_direction_deg <= 180
+                and m.continuity_error_ratio >= 0 and m.continuity_fit_px >= 0):
+            raise ConfigError("motion.continuity_rotation_deg and continuity_direction_deg "
+                              "must be in (0, 180], continuity_error_ratio 0 (off) or more, "
+                              "continuity_fit_px 0 or more")
         if m.seed < 0:
             raise ConfigError("motion.seed must be 0 or more")
         if m.spread not in ("bucket", "all"):

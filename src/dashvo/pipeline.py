@@ -12,6 +12,7 @@ Scale comes from one of two stages: a per-frame speed source (the paper's KCF sp
 from __future__ import annotations
 
 import time
+from collections import deque
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
@@ -25,9 +26,13 @@ from dashvo.config import Config
 from dashvo.features.track import FeatureTracker, TrackStats
 from dashvo.input.frames import Frame
 from dashvo.interrupts import wait_holding_ctrl_c
-from dashvo.motion.essential import MotionEstimate, MotionStatus
+from dashvo.motion.essential import MotionContext, MotionEstimate, MotionStatus
 from dashvo.motion.prior_motion import GyroPriorSession, estimate_with_prior, turned_while_lost
 from dashvo.trajectory.integrate import FrameState, PoseIntegrator, PoseRecord
+
+# measured windows whose median direction of travel the next window is checked against
+# (about a second at the default 0.15 s windows)
+CONTEXT_WINDOWS = 7
 
 if TYPE_CHECKING:
     from dashvo.speed.road_scale import RoadPlaneScale
@@ -36,19 +41,22 @@ if TYPE_CHECKING:
 
 
 def _timed_estimate(p0: np.ndarray, p1: np.ndarray, K: np.ndarray, cfg: Config,
-                    R_prior: np.ndarray | None) -> tuple[MotionEstimate, float]:
-    """A window's motion, with the gyro's rotation R_prior (3, 3) when there is one."""
+                    R_prior: np.ndarray | None, context: MotionContext | None
+                    ) -> tuple[MotionEstimate, float]:
+    """A window's motion, with the gyro's rotation R_prior (3, 3) when there is one and the
+    motion of the windows before (`context`) when they measured one."""
     t = time.perf_counter()
-    return estimate_with_prior(p0, p1, K, cfg.motion, R_prior, cfg.imu), time.perf_counter() - t
+    m = estimate_with_prior(p0, p1, K, cfg.motion, R_prior, cfg.imu, context)
+    return m, time.perf_counter() - t
 
 
 def _timed_window(p0: np.ndarray, p1: np.ndarray, K: np.ndarray, cfg: Config,
-                  R_prior: np.ndarray | None, scale: RoadPlaneScale,
-                  road: RoadCorrespondences, prior: WindowPrior, t0: float, t1: float
-                  ) -> tuple[tuple[MotionEstimate, WindowScale], float]:
+                  R_prior: np.ndarray | None, context: MotionContext | None,
+                  scale: RoadPlaneScale, road: RoadCorrespondences, prior: WindowPrior,
+                  t0: float, t1: float) -> tuple[tuple[MotionEstimate, WindowScale], float]:
     """A window's motion, then its length from the road plane (one job on the worker)."""
     t = time.perf_counter()
-    m = estimate_with_prior(p0, p1, K, cfg.motion, R_prior, cfg.imu)
+    m = estimate_with_prior(p0, p1, K, cfg.motion, R_prior, cfg.imu, context)
     w = scale.measure(m.geometry_rotation, m.direction, m.moved,
                       m.status is MotionStatus.STILL, road, p0, p1, prior, t0, t1)
     return (m, w), time.perf_counter() - t
@@ -141,6 +149,9 @@ class VisualOdometry:
         self.times = StageTimes()
         self.gaps: list[Gap] = []
         self.motion_counts: dict[str, int] = {}
+        self.continued = 0  # windows solved again from the motion of the windows before
+        self._context: MotionContext | None = None
+        self._recent_travel: deque[np.ndarray] = deque(maxlen=CONTEXT_WINDOWS)
         self._lost_since: PoseRecord | None = None
         self._window_distance = 0.0
         self._last_time: float | None = None
@@ -228,10 +239,11 @@ class VisualOdometry:
         work: Callable[[], tuple[Any, float]]
         if self.scale is not None and road is not None:
             prior = self.scale.prior(self.integrator.pose[:3, :3])
-            work = partial(_timed_window, p0, p1, self.camera.K, self.cfg, R_prior, self.scale,
-                           road, prior, t0, rec.time)
+            work = partial(_timed_window, p0, p1, self.camera.K, self.cfg, R_prior,
+                           self._context, self.scale, road, prior, t0, rec.time)
         else:
-            work = partial(_timed_estimate, p0, p1, self.camera.K, self.cfg, R_prior)
+            work = partial(_timed_estimate, p0, p1, self.camera.K, self.cfg, R_prior,
+                           self._context)
         job = self._executor.submit(work) if self._executor is not None else work()
         self._pending_motion = (job, rec, distance, prior, records, t0)
 
@@ -248,6 +260,9 @@ class VisualOdometry:
         if self.scale is not None:
             m, window = m
             fused = self.scale.accept(window, prior)
+            if (self.cfg.detect.skip_still
+                    and self.scale.still_overlay is not self.tracker.excluded):
+                self.tracker.exclude(self.scale.still_overlay)
             # the speed is known once the window is measured; unknown before the first length
             v = fused.speed if np.isfinite(fused.speed) else 0.0
             for r in records:
@@ -257,6 +272,8 @@ class VisualOdometry:
             self.imu.observe(t0, rec.time, m)
         status = m.status.value
         self.motion_counts[status] = self.motion_counts.get(status, 0) + 1
+        self.continued += int(m.continued)
+        self._update_context(m)
         rec.inlier_ratio = m.inlier_ratio
         if m.moved:
             self.integrator.add_motion(m.R, m.direction, distance, rec.frame)
@@ -274,6 +291,19 @@ class VisualOdometry:
                 rec.state = FrameState(m.status.value)  # still
                 self._end_gap(rec)
         return m
+
+    def _update_context(self, m: MotionEstimate) -> None:
+        """What the next window's motion is checked against: the last measured rotation and
+        the median direction of travel of the last CONTEXT_WINDOWS measured windows (one
+        window's wrong answer does not move it). Kept through a sideways window; a window the
+        VO lost or saw standing still leaves the next one without (the rotation rate is not
+        known after it)."""
+        if m.status is MotionStatus.OK:
+            self._recent_travel.append(np.asarray(m.direction, dtype=np.float64))
+            d = np.median(np.array(self._recent_travel), axis=0)
+            self._context = MotionContext(m.R.copy(), d / (np.linalg.norm(d) + 1e-12))
+        elif m.status is not MotionStatus.SIDEWAYS:
+            self._context = None
 
     def _through_gap(self, m: MotionEstimate, rec: PoseRecord, distance: float) -> None:
         """A window without a motion estimate: still, the pose holds. Lost, the camera turns

@@ -53,6 +53,7 @@ class PipelineResult:
     pitch_from_motion_deg: float | None = None
     unit: str = "unit-free"  # "m" when metric speedometry ran
     imu: ImuPriorReport | None = None  # the gyro prior (`--imu auto`) when there was one
+    motion_continued: int = 0  # windows solved again from the last one's motion
 
     @property
     def positions(self) -> np.ndarray:
@@ -186,7 +187,8 @@ def run_pipeline(input_path: str | os.PathLike, config: Config,
         report = imu.report(config.imu.use)
     return PipelineResult(source, cam, config, records, vo.gaps, dict(vo.motion_counts),
                           stage_s, wall, vo.max_live, vo.interval, warnings, stage,
-                          vo.speed_samples, vo.pitch_from_motion_deg, unit, report)
+                          vo.speed_samples, vo.pitch_from_motion_deg, unit, report,
+                          vo.continued)
 
 
 def _warnings(source: FrameSource, camera: CameraModel, vo: VisualOdometry,
@@ -224,6 +226,7 @@ def summary_dict(result: PipelineResult) -> dict:
         "unit": result.unit,
         "motion_interval_frames": result.interval,
         "motion_estimates": result.motion_counts,
+        "motion_continued": result.motion_continued,
         "mean_inlier_ratio": round(float(np.mean(ratios)), 4) if ratios else None,
         "max_live_features": result.max_live,
         "tracking_gaps": [

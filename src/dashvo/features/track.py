@@ -18,6 +18,7 @@ from dashvo.config import DetectConfig, TrackConfig
 from dashvo.features.detect import make_grid, refill
 from dashvo.features.mosse import MosseBank
 from dashvo.features.opencv_trackers import OpenCVMosseBank
+from dashvo.speed.region import grid_index
 
 # Lucas-Kanade of the fallback: window (px), pyramid levels, stop criteria
 _LK_WINDOW = (21, 21)
@@ -70,6 +71,22 @@ class FeatureTracker:
         self._next_id = 0
         self._prev: np.ndarray | None = None
         self.frame = -1
+        self.excluded: np.ndarray | None = None  # (H, W) bool: no features taken or kept
+
+    def exclude(self, mask: np.ndarray | None) -> None:
+        """Take and keep no features where `mask` (H, W) bool is set (None: anywhere): parts
+        of the image that move with the camera (the own hood, a timestamp), which the
+        road-plane scale sees stand still while the road flows past. Their features tell the
+        essential matrix that the camera did not turn, and on a curve they win: a synthetic
+        drive with a hood over its bottom fifth read 6.5 m of sim3 ATE with them, 0.4 m
+        without (README)."""
+        self.excluded = None if mask is None or not mask.any() else np.asarray(mask, bool)
+        if self.excluded is None:
+            return
+        slots = np.flatnonzero(self.alive)
+        gone = slots[self.excluded[grid_index(self.pos[slots], self.excluded.shape)]]
+        self.alive[gone] = False
+        self.active[gone] = False
 
     # -- per frame ---------------------------------------------------------------------------
     def process(self, image: np.ndarray, frame_index: int) -> TrackStats:
@@ -155,7 +172,8 @@ class FeatureTracker:
     def _refill(self, image: np.ndarray, stats: TrackStats) -> None:
         d = self.dcfg
         live = self.pos[self.alive]
-        pts = refill(image, self.cells, live, d.refill_ratio, d.min_distance, d.max_features)
+        pts = refill(image, self.cells, live, d.refill_ratio, d.min_distance, d.max_features,
+                     self.excluded)
         if len(pts) == 0:
             return
         free = np.flatnonzero(~self.alive)[: len(pts)]

@@ -14,9 +14,9 @@ import numpy as np
 
 from dashvo.config import MotionConfig
 from dashvo.enums import StrEnum
-from dashvo.motion.lmeds import find_essential_lmeds
+from dashvo.motion.lmeds import find_essential_lmeds, lmeds_inliers
 from dashvo.motion.opencv_lmeds import find_essential_opencv_lmeds
-from dashvo.motion.refine import refine_pose
+from dashvo.motion.refine import refine_pose, sampson_residuals
 from dashvo.trajectory.poses import rotation_angle_deg
 
 # estimators run by cv2.findEssentialMat itself ("lmeds" is OpenCV's LMedS as
@@ -62,7 +62,8 @@ class MotionEstimate:
     status: see MotionStatus; source: where R came from; vo_rotation (3, 3): the essential
     matrix's own rotation when a prior was used (None when there was none); solved_with
     (3, 3): the rotation `direction` belongs to when it is not R (the essential matrix's,
-    when the prior only turns the trajectory: `imu.use = "orientation"`).
+    when the prior only turns the trajectory: `imu.use = "orientation"`); continued: the
+    answer was solved again from the motion of the windows before (MotionConfig).
     """
 
     R: np.ndarray
@@ -73,6 +74,7 @@ class MotionEstimate:
     source: RotationSource = RotationSource.VO
     vo_rotation: np.ndarray | None = None
     solved_with: np.ndarray | None = None
+    continued: bool = False  # solved from the windows' motion before (`_continue_from`)
 
     @property
     def geometry_rotation(self) -> np.ndarray:
@@ -194,9 +196,85 @@ def _select_pose(E: np.ndarray, q0: np.ndarray, q1: np.ndarray, K: np.ndarray,
     return R, c
 
 
-def estimate_motion(pts0: np.ndarray, pts1: np.ndarray, K: np.ndarray, cfg: MotionConfig
-                    ) -> MotionEstimate:
-    """Motion between views from (N, 2) pixel positions of the same features (undistorted)."""
+@dataclass(frozen=True)
+class MotionContext:
+    """What the windows before say of the next one's motion: the last measured rotation `R`
+    (3, 3) (view 1 -> view 0, as `MotionEstimate.R`) and the recent direction of travel
+    `direction` (3,) unit, in the camera's frame (a camera fixed to a vehicle sees it stay
+    put)."""
+
+    R: np.ndarray
+    direction: np.ndarray
+
+
+def _squared_errors(R: np.ndarray, c: np.ndarray, x0: np.ndarray, x1: np.ndarray
+                     ) -> np.ndarray:
+    """Squared Sampson errors (N,) of normalised rays x0, x1 (N, 3) under the pose R (view 0
+    -> view 1) with the camera centre c (view 0's frame)."""
+    t = -R @ (c / (np.linalg.norm(c) + 1e-12))
+    tx = np.array([[0.0, -t[2], t[1]], [t[2], 0.0, -t[0]], [-t[1], t[0], 0.0]])
+    r = sampson_residuals(tx @ R, x0, x1)
+    return r * r
+
+
+def _refined_from(R0: np.ndarray, c0: np.ndarray, p0: np.ndarray, p1: np.ndarray,
+                  x0: np.ndarray, x1: np.ndarray, K: np.ndarray, min_points: int,
+                  rounds: int = 4) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The pose refined from (R0 view 0 -> view 1, centre c0) over the points (M, 2) px it
+    fits (within 2 px, or twice its median), `rounds` times with the points the last round's
+    pose fits, and all points' squared Sampson errors (M,) under it; None when fewer than
+    `min_points` fit."""
+    R, c = R0, c0
+    f2 = K[0, 0] ** 2
+    err = _squared_errors(R, c, x0, x1)
+    for _ in range(rounds):
+        near = err * f2 <= max(4.0, 4.0 * float(np.median(err)) * f2)
+        if near.sum() < min_points:
+            return None
+        R, t = refine_pose(R, -R @ c, p0[near], p1[near], K)
+        c = -R.T @ np.ravel(t)
+        err = _squared_errors(R, c, x0, x1)
+    return R, c, err
+
+
+def _continue_from(context: MotionContext, R: np.ndarray, c: np.ndarray, p0: np.ndarray,
+                   p1: np.ndarray, K: np.ndarray, cfg: MotionConfig
+                   ) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """Where the answer (R view 0 -> view 1, centre c) jumps away from the motion the
+    windows before had (`context`): the pose refined from that motion, and from the answer's
+    rotation with that direction of travel (the rotation and a sideways move trade against
+    each other), over the points (M, 2) px each fits. Of those that explain all points nearly
+    as well as the answer (median squared Sampson error within `cfg.continuity_error_ratio`
+    times the answer's) or within `cfg.continuity_fit_px`, the one nearest the context's
+    rotation, with its inlier ratio; None when neither does (see MotionConfig)."""
+    if cfg.continuity_error_ratio <= 0:
+        return None
+    R_prev, c_prev = context.R.T, np.asarray(context.direction, dtype=np.float64)
+    swing = float(np.degrees(np.arccos(np.clip(
+        c @ c_prev / (np.linalg.norm(c) * np.linalg.norm(c_prev) + 1e-12), -1.0, 1.0))))
+    if (rotation_angle_deg(R @ R_prev.T) <= cfg.continuity_rotation_deg
+            and swing <= cfg.continuity_direction_deg):
+        return None
+    Kinv = np.linalg.inv(K)
+    x0 = np.c_[p0, np.ones(len(p0))] @ Kinv.T
+    x1 = np.c_[p1, np.ones(len(p1))] @ Kinv.T
+    limit = max(cfg.continuity_error_ratio * float(np.median(_squared_errors(R, c, x0, x1))),
+                cfg.continuity_fit_px ** 2 / K[0, 0] ** 2)
+    fits = [f for f in (_refined_from(R0, c_prev, p0, p1, x0, x1, K, max(cfg.min_features, 6))
+                        for R0 in (R_prev, R))
+            if f is not None and float(np.median(f[2])) <= limit]
+    if not fits:
+        return None
+    # where the points cannot tell the fits apart, the one that turns least away from the
+    # windows before
+    R_new, c_new, err = min(fits, key=lambda f: rotation_angle_deg(f[0] @ R_prev.T))
+    return R_new, c_new, float(lmeds_inliers(err).mean())
+
+
+def estimate_motion(pts0: np.ndarray, pts1: np.ndarray, K: np.ndarray, cfg: MotionConfig,
+                    context: MotionContext | None = None) -> MotionEstimate:
+    """Motion between views from (N, 2) pixel positions of the same features (undistorted).
+    `context`: the motion of the windows before (continuity, see MotionConfig)."""
     n = len(pts0)
     if n < max(cfg.min_features, 5):
         return hold(MotionStatus.FEW, n)
@@ -211,6 +289,13 @@ def estimate_motion(pts0: np.ndarray, pts1: np.ndarray, K: np.ndarray, cfg: Moti
     E, inl = found
     ratio = float(inl.mean())
     R, c = _select_pose(E, p0[inl], p1[inl], K, cfg)
+    continued = False
+    if context is not None:
+        again = _continue_from(context, R, c, p0, p1, K, cfg)
+        if again is not None:
+            (R, c, ratio), continued = again, True
+            if cfg.selection == "heuristic" and c[2] < 0 and not cfg.allow_reverse:
+                c = -c
     if rotation_angle_deg(R) > cfg.max_rotation_deg:
         return hold(MotionStatus.REJECTED, n, ratio)
     c = c / (np.linalg.norm(c) + 1e-12)
@@ -218,4 +303,4 @@ def estimate_motion(pts0: np.ndarray, pts1: np.ndarray, K: np.ndarray, cfg: Moti
     if abs(c[0]) > cfg.sideways_ratio * abs(c[2]):
         c = np.zeros(3)
         status = MotionStatus.SIDEWAYS
-    return MotionEstimate(R.T.copy(), c, status, n, ratio)
+    return MotionEstimate(R.T.copy(), c, status, n, ratio, continued=continued)

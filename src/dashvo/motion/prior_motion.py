@@ -18,6 +18,7 @@ import numpy as np
 
 from dashvo.config import ImuConfig, MotionConfig, PriorUse
 from dashvo.motion.essential import (
+    MotionContext,
     MotionEstimate,
     MotionStatus,
     RotationSource,
@@ -34,7 +35,8 @@ if TYPE_CHECKING:  # scipy.spatial, loaded only with --imu auto
 
 
 def estimate_with_prior(pts0: np.ndarray, pts1: np.ndarray, K: np.ndarray, cfg: MotionConfig,
-                        R_prior: np.ndarray | None, icfg: ImuConfig) -> MotionEstimate:
+                        R_prior: np.ndarray | None, icfg: ImuConfig,
+                        context: MotionContext | None = None) -> MotionEstimate:
     """Motion between views from (N, 2) undistorted pixel positions, with the window's prior
     rotation R_prior (3, 3) (view 1 -> view 0, None: the VO alone, `estimate_motion`).
 
@@ -44,8 +46,9 @@ def estimate_with_prior(pts0: np.ndarray, pts1: np.ndarray, K: np.ndarray, cfg: 
     rotation is the prior's (PRIOR), or with `icfg.use` FUSED the weighted mean of the VO's
     and the prior's when they agree (`fuse_rotation`); the translation direction is solved
     for it; the rotation alone when no parallax is left once it is taken out (ROTATION).
+    `context`: the motion of the windows before (`estimate_motion`).
     """
-    vo = estimate_motion(pts0, pts1, K, cfg)
+    vo = estimate_motion(pts0, pts1, K, cfg, context)
     if R_prior is None or vo.status is MotionStatus.STILL:
         return vo
     R, source = np.asarray(R_prior, dtype=np.float64), RotationSource.PRIOR

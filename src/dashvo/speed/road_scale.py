@@ -109,6 +109,9 @@ class RoadPlaneScale:
             from dashvo.speed.io import read_mask
 
             self._manual_mask = read_mask(cfg.mask_path, camera.width, camera.height)
+        # the still cells (grown by half a cell) at image size, None while there are none:
+        # what moves with the camera, for the VO's features too (FeatureTracker.exclude)
+        self.still_overlay: np.ndarray | None = None
         self._region_normal: np.ndarray | None = None
         self._region_bend = 0.0
         self._last_time: float | None = None
@@ -564,6 +567,8 @@ class RoadPlaneScale:
                             interpolation=cv2.INTER_NEAREST)
             up = cv2.dilate(up, np.ones((3, 3), np.uint8), iterations=p.still_cell // 2)
             overlay |= up[: self.camera.height, : self.camera.width].astype(bool)
+            if self.still_overlay is None or not np.array_equal(self.still_overlay, overlay):
+                self.still_overlay = overlay.copy()  # a new array when the cells change
         if self._manual_mask is not None:
             overlay |= ~self._manual_mask
         self.flow.set_region(mask & ~overlay, drop=overlay)
