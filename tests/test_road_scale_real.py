@@ -391,9 +391,12 @@ def test_the_own_hood_at_highway_speed_is_not_measured_as_road(highway, tmp_path
     points flow out of the frame within a frame or two while the hood's stay. They are seen
     to stand still (followed for over a second without moving, no length needed), let go
     and left out of the road; lengths are chosen by the points that moved, and the smoother
-    mends the first windows. Path within 3 % (+1.5 %; seeds 1 and 3: -0.7, +1.6 %; before:
+    mends the first windows. Path within 3 % (+2.4 %; seeds 1 and 3: +0.1, +0.8 %; before:
     -93 %, the hood's points agreeing on a length near zero). With the still mask off the
-    hood's points stay and the path reads far short."""
+    hood's points stay and the path reads far short. (Since 24 December the VO takes no
+    features in the still cells either, and its heading after the curve is within 0.7 deg
+    where it was 31 deg off; the path's first windows are then three bad ones, which the
+    smoother's restart cost lets it leave: -27.9 % without it.)"""
     seq = tmp_path / "hooded"
     _hooded_copy(highway, seq)
     s = _run(tmp_path / "a", seq, "--camera-height", 1.5)
@@ -403,6 +406,18 @@ def test_the_own_hood_at_highway_speed_is_not_measured_as_road(highway, tmp_path
     cfg.write_text("[speed.plane]\nstill_mask = false\n")
     off = _run(tmp_path / "b", seq, "--camera-height", 1.5, "--config", cfg)
     assert off["speed"]["vs_ground_truth"]["path_length_error"] < -0.3
+
+
+def test_the_own_hood_on_the_640x480_highway(highway480, tmp_path):
+    """The 640x480 highway (seed 4) with the hood over its bottom fifth: the near road is
+    hidden, and the first windows agree on lengths from the pavement's tiles matched one tile
+    off. Path within 3 % (-2.2 %): the smoother's backward pass, begun on the good windows,
+    leaves those, and the VO takes no features on the hood (before 24 December: -73.9 %)."""
+    seq = tmp_path / "hooded"
+    _hooded_copy(highway480, seq)
+    s = _run(tmp_path / "a", seq, "--camera-height", 1.5)
+    assert s["speed"]["still_cells"] > 40
+    assert abs(s["speed"]["vs_ground_truth"]["path_length_error"]) < 0.03
 
 
 def test_threads_give_the_same_run_as_one(data_dir):
