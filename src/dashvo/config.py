@@ -105,15 +105,16 @@ class MotionConfig:
     allow_reverse: bool = False  # accept backward translation (else flipped to forward)
     max_rotation_deg: float = 30.0  # rotation larger than this between estimates: rejected
     # A window whose rotation turns more than `continuity_rotation_deg` away from the last
-    # window's, or whose direction of travel swings more than `continuity_direction_deg`
-    # (neither a car nor a walker's camera changes its motion that much in one window), is
-    # solved again from the last window's motion; that answer is taken where it explains the
-    # window's points nearly as well (its median squared Sampson error within
-    # `continuity_error_ratio` times the essential matrix's) or within the trackers' noise
-    # (median Sampson error within `continuity_fit_px`). A scene dominated by one plane (a
-    # wall beside the road, the rest hidden by a wiper) can fit a sideways move with a
-    # compensating turn better than the true motion: 12 deg of yaw too much in one window of
-    # a synthetic drive with a wiper (README). continuity_error_ratio = 0: off.
+    # measured window's, or whose direction of travel swings more than
+    # `continuity_direction_deg` from the recent windows' (neither a car nor a walker's camera
+    # changes its motion that much in one window), is solved again from that motion; that
+    # answer is taken where it explains the window's points nearly as well (its median
+    # squared Sampson error within `continuity_error_ratio` times the essential matrix's) or
+    # within the trackers' noise (median Sampson error within `continuity_fit_px`). A scene
+    # dominated by one plane (a wall beside the road, the rest hidden by a wiper) can fit a
+    # sideways move with a compensating turn better than the true motion: 12 deg of yaw too
+    # much in one window of a synthetic drive with a wiper (README).
+    # continuity_error_ratio = 0: off.
     continuity_rotation_deg: float = 5.0
     continuity_direction_deg: float = 30.0
     continuity_error_ratio: float = 2.0
