@@ -122,6 +122,13 @@ def unit_free_metrics(ref: Trajectory, est: Trajectory) -> dict:
     }
 
 
+def _path_err_pct(result: EvaluationResult) -> float:
+    """Signed error (%) of the estimate's path length against the reference's."""
+    ref_len = path_length(result.ref_poses[:, :3, 3])
+    est_len = path_length(result.est_poses[:, :3, 3])
+    return 100.0 * (est_len / ref_len - 1.0) if ref_len > 0 else math.nan
+
+
 def metric_metrics(ref: Trajectory, est: Trajectory) -> dict:
     """Figures of a metric trajectory against a metric reference: `path_err_pct` (signed, of
     the estimate's path length against the reference's), the KITTI metric on the unaligned
@@ -138,16 +145,14 @@ def metric_metrics(ref: Trajectory, est: Trajectory) -> dict:
     measured = _evaluate(ref, est, "none", skip_fill=True) if raw.reference_fill else None
     m_path, m_terr, left_out = math.nan, math.nan, 0
     if measured is not None and measured.kept_pairs is not None:
-        m_ref = path_length(measured.ref_poses[:, :3, 3])
-        m_est = path_length(measured.est_poses[:, :3, 3])
-        m_path = 100.0 * (m_est / m_ref - 1.0) if m_ref > 0 else math.nan
+        m_path = _path_err_pct(measured)
         m_terr = measured.kitti.t_err_pct
         left_out = raw.n_pairs - measured.n_pairs
     return {
         "path_err_measured_pct": m_path,
         "t_err_measured_pct": m_terr,
         "fill_poses": left_out,
-        "path_err_pct": 100.0 * (est_len / ref_len - 1.0) if ref_len > 0 else math.nan,
+        "path_err_pct": _path_err_pct(raw),
         "path_m": est_len,
         "ref_path_m": ref_len,
         "t_err_pct": raw.kitti.t_err_pct,

@@ -71,10 +71,14 @@ def test_an_answer_like_the_windows_before_or_a_real_turn_is_kept():
     p0, p1 = _two_views(R_turn, c_true, seed=2)
     got = _continue_from(sudden, R_turn, c_true, p0, p1, K, cfg)
     assert got is None or rotation_angle_deg(got[0] @ R_turn.T) < 0.3
+    # a wrong sideways answer to that turn is mended even so (refined from its own rotation
+    # with the context's direction), unless switched off
+    wrong_R, wrong_c = _yaw(-16.0), np.array([0.84, 0.0, 0.54])
+    mended = _continue_from(sudden, wrong_R, wrong_c, p0, p1, K, cfg)
+    assert mended is not None and rotation_angle_deg(mended[0] @ R_turn.T) < 0.3
     off = Config().motion
     off.continuity_error_ratio = 0.0
-    wrong = _continue_from(sudden, _yaw(-16.0), np.array([0.84, 0.0, 0.54]), p0, p1, K, off)
-    assert wrong is None  # switched off
+    assert _continue_from(sudden, wrong_R, wrong_c, p0, p1, K, off) is None
 
 
 def _textured(h: int = 240, w: int = 320, seed: int = 0) -> np.ndarray:
@@ -106,7 +110,8 @@ def test_no_features_are_taken_or_kept_where_the_image_stands_still():
     # the detector itself, per cell
     cell = make_grid(320, 240, 2, 2, [15], [100], 12)[3]
     free = detect_in_cell(img, cell, 100, np.zeros((0, 2)), 5.0)
-    masked = detect_in_cell(img, cell, 100, np.zeros((0, 2)), 5.0, hood)
+    masked = detect_in_cell(img, cell, 100, np.zeros((0, 2)), 5.0,
+                            (~hood).astype(np.uint8) * 255)
     assert (free[:, 1] >= 160).sum() > 10
     assert len(masked) and (masked[:, 1] < 160).all()
 

@@ -56,10 +56,12 @@ def _f(v: float, nd: int = 4) -> str:
 
 def fill_lines(d: dict) -> list[str]:
     """What `EvaluationResult.to_dict()` says of the reference's constant-motion fill."""
+    from dashvo.evaluation.reference_fill import spans_text
+
     spans = d.get("reference_fill") or []
     if not spans:
         return []
-    where = ", ".join(f"{s['first']}-{s['last']}" for s in spans)
+    where = spans_text(spans)
     kept = d.get("kept_pairs")
     tail = (f"pairs {kept[0]}-{kept[1] - 1} evaluated (--skip-fill)" if kept
             else "--skip-fill evaluates without it")

@@ -87,7 +87,9 @@ def _report(result: RunResult, out: Path) -> None:
               f"{_f(ate.max)}; sim3 scale {_f(ev.sim3_scale)}"
               + (f"; KITTI t_err {_f(t_err, 2)}%" if _f(t_err) != "n/a" else ""))
         if ev.reference_fill:
-            spans = ", ".join(f"{s.first}-{s.last}" for s in ev.reference_fill)
+            from dashvo.evaluation.reference_fill import spans_text
+
+            spans = spans_text([sp.to_dict() for sp in ev.reference_fill])
             print(f"  the ground truth's poses {spans} repeat one motion exactly (filled in, "
                   "not measured): `dashvo evaluate --skip-fill` evaluates without them")
     gps = result.gps

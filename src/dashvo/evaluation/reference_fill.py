@@ -113,3 +113,8 @@ def measured_range(n: int, spans: list[FilledSpan]) -> tuple[int, int]:
         if s.last == n - 1:
             stop = max(start, s.first)
     return start, stop
+
+
+def spans_text(spans: list[dict]) -> str:
+    """"0-13, 40-50": the spans of `FilledSpan.to_dict()`, for a report line."""
+    return ", ".join(f"{sp['first']}-{sp['last']}" for sp in spans)

@@ -51,19 +51,14 @@ def count_per_cell(cells: list[Cell], points: np.ndarray) -> np.ndarray:
 
 
 def detect_in_cell(image: np.ndarray, cell: Cell, want: int, existing: np.ndarray,
-                   min_distance: float, excluded: np.ndarray | None = None) -> np.ndarray:
+                   min_distance: float, allowed: np.ndarray | None = None) -> np.ndarray:
     """Up to `want` strongest FAST corners in `cell`, at least `min_distance` from `existing`
-    (M, 2) and from each other, none where `excluded` (H, W) bool is set. Returns (K, 2)
-    float32 pixel positions."""
+    (M, 2) and from each other, only where `allowed` (H, W) uint8 is non-zero (None:
+    anywhere). Returns (K, 2) float32 pixel positions."""
     if want <= 0:
         return np.empty((0, 2), np.float32)
     roi = image[cell.y0:cell.y1, cell.x0:cell.x1]
-    mask = None
-    if excluded is not None:
-        free = ~excluded[cell.y0:cell.y1, cell.x0:cell.x1]
-        if not free.any():
-            return np.empty((0, 2), np.float32)
-        mask = None if free.all() else free.astype(np.uint8) * 255
+    mask = None if allowed is None else allowed[cell.y0:cell.y1, cell.x0:cell.x1]
     fast = cv2.FastFeatureDetector.create(threshold=cell.threshold, nonmaxSuppression=True)
     kps = fast.detect(roi, mask)
     if not kps:
@@ -94,10 +89,10 @@ def cell_neighbourhood(points: np.ndarray, cell: Cell, margin: float) -> np.ndar
 
 
 def refill(image: np.ndarray, cells: list[Cell], live: np.ndarray, refill_ratio: float,
-           min_distance: float, max_features: int, excluded: np.ndarray | None = None
+           min_distance: float, max_features: int, allowed: np.ndarray | None = None
            ) -> np.ndarray:
-    """New corners for the cells whose live count fell below `refill_ratio * target`, none
-    where `excluded` (H, W) bool is set.
+    """New corners for the cells whose live count fell below `refill_ratio * target`, only
+    where `allowed` (H, W) uint8 is non-zero (None: anywhere).
 
     A short cell is topped up to its target; the total stays within `max_features`.
     Returns (K, 2) float32.
@@ -112,7 +107,7 @@ def refill(image: np.ndarray, cells: list[Cell], live: np.ndarray, refill_ratio:
         if n >= refill_ratio * cell.target:
             continue
         pts = detect_in_cell(image, cell, min(cell.target - n, budget), existing, min_distance,
-                             excluded)
+                             allowed)
         if len(pts):
             new.append(pts)
             existing = np.vstack([existing, pts])

@@ -72,6 +72,7 @@ class FeatureTracker:
         self._prev: np.ndarray | None = None
         self.frame = -1
         self.excluded: np.ndarray | None = None  # (H, W) bool: no features taken or kept
+        self._allowed: np.ndarray | None = None  # its complement as FAST's uint8 mask
 
     def exclude(self, mask: np.ndarray | None) -> None:
         """Take and keep no features where `mask` (H, W) bool is set (None: anywhere): parts
@@ -82,7 +83,9 @@ class FeatureTracker:
         without (README)."""
         self.excluded = None if mask is None or not mask.any() else np.asarray(mask, bool)
         if self.excluded is None:
+            self._allowed = None
             return
+        self._allowed = (~self.excluded).astype(np.uint8) * 255
         slots = np.flatnonzero(self.alive)
         gone = slots[self.excluded[grid_index(self.pos[slots], self.excluded.shape)]]
         self.alive[gone] = False
@@ -173,7 +176,7 @@ class FeatureTracker:
         d = self.dcfg
         live = self.pos[self.alive]
         pts = refill(image, self.cells, live, d.refill_ratio, d.min_distance, d.max_features,
-                     self.excluded)
+                     self._allowed)
         if len(pts) == 0:
             return
         free = np.flatnonzero(~self.alive)[: len(pts)]

@@ -14,9 +14,10 @@ import numpy as np
 
 from dashvo.config import MotionConfig
 from dashvo.enums import StrEnum
+from dashvo.motion.known_rotation import normalised_rays, squared_sampson_known
 from dashvo.motion.lmeds import find_essential_lmeds, lmeds_inliers
 from dashvo.motion.opencv_lmeds import find_essential_opencv_lmeds
-from dashvo.motion.refine import refine_pose, sampson_residuals
+from dashvo.motion.refine import refine_pose
 from dashvo.trajectory.poses import rotation_angle_deg
 
 # estimators run by cv2.findEssentialMat itself ("lmeds" is OpenCV's LMedS as
@@ -207,16 +208,6 @@ class MotionContext:
     direction: np.ndarray
 
 
-def _squared_errors(R: np.ndarray, c: np.ndarray, x0: np.ndarray, x1: np.ndarray
-                     ) -> np.ndarray:
-    """Squared Sampson errors (N,) of normalised rays x0, x1 (N, 3) under the pose R (view 0
-    -> view 1) with the camera centre c (view 0's frame)."""
-    t = -R @ (c / (np.linalg.norm(c) + 1e-12))
-    tx = np.array([[0.0, -t[2], t[1]], [t[2], 0.0, -t[0]], [-t[1], t[0], 0.0]])
-    r = sampson_residuals(tx @ R, x0, x1)
-    return r * r
-
-
 def _refined_from(R0: np.ndarray, c0: np.ndarray, p0: np.ndarray, p1: np.ndarray,
                   x0: np.ndarray, x1: np.ndarray, K: np.ndarray, min_points: int,
                   rounds: int = 4) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
@@ -226,14 +217,14 @@ def _refined_from(R0: np.ndarray, c0: np.ndarray, p0: np.ndarray, p1: np.ndarray
     `min_points` fit."""
     R, c = R0, c0
     f2 = K[0, 0] ** 2
-    err = _squared_errors(R, c, x0, x1)
+    err = squared_sampson_known(x0, x1, R.T, c)
     for _ in range(rounds):
         near = err * f2 <= max(4.0, 4.0 * float(np.median(err)) * f2)
         if near.sum() < min_points:
             return None
         R, t = refine_pose(R, -R @ c, p0[near], p1[near], K)
         c = -R.T @ np.ravel(t)
-        err = _squared_errors(R, c, x0, x1)
+        err = squared_sampson_known(x0, x1, R.T, c)
     return R, c, err
 
 
@@ -255,11 +246,9 @@ def _continue_from(context: MotionContext, R: np.ndarray, c: np.ndarray, p0: np.
     if (rotation_angle_deg(R @ R_prev.T) <= cfg.continuity_rotation_deg
             and swing <= cfg.continuity_direction_deg):
         return None
-    Kinv = np.linalg.inv(K)
-    x0 = np.c_[p0, np.ones(len(p0))] @ Kinv.T
-    x1 = np.c_[p1, np.ones(len(p1))] @ Kinv.T
-    limit = max(cfg.continuity_error_ratio * float(np.median(_squared_errors(R, c, x0, x1))),
-                cfg.continuity_fit_px ** 2 / K[0, 0] ** 2)
+    x0, x1 = normalised_rays(p0, K), normalised_rays(p1, K)
+    answer = float(np.median(squared_sampson_known(x0, x1, R.T, c)))
+    limit = max(cfg.continuity_error_ratio * answer, cfg.continuity_fit_px ** 2 / K[0, 0] ** 2)
     fits = [f for f in (_refined_from(R0, c_prev, p0, p1, x0, x1, K, max(cfg.min_features, 6))
                         for R0 in (R_prev, R))
             if f is not None and float(np.median(f[2])) <= limit]

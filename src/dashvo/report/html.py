@@ -24,6 +24,7 @@ from string import Template
 import numpy as np
 
 from dashvo.errors import InputError
+from dashvo.evaluation.reference_fill import spans_text
 from dashvo.outputs import write_text_atomic
 
 REPORT_NAME = "report.html"
@@ -287,9 +288,8 @@ def _fill_rows(ev: dict) -> list[tuple[str, str]]:
     spans = ev.get("reference_fill") or []
     if not spans:
         return []
-    where = ", ".join(f"{sp['first']}-{sp['last']}" for sp in spans)
-    return [("reference fill", f"poses {where} repeat one motion exactly (filled in, not "
-                               "measured); dashvo evaluate --skip-fill leaves them out")]
+    return [("reference fill", f"poses {spans_text(spans)} repeat one motion exactly (filled "
+                               "in, not measured); dashvo evaluate --skip-fill leaves them out")]
 
 
 def _evaluation_section(run: RunFolder, s: dict) -> list[str]:
