@@ -1,0 +1,206 @@
+"""Where a KITTI drive's metric length error comes from: the VO's motion or the road plane.
+
+    DASHVO_DATA=../shared/data python bench/scale_attribution.py
+        [--drives snippet_a seq00_200 raw_0005] [--camera-height 1.65] [--seed 0]
+        [--config FILE]
+
+Each drive runs twice in this process, with the camera height given:
+- as `dashvo run` runs it;
+- with every window's length measured from the ground truth's motion over the window: its
+  rotation and direction of travel take the place of the essential matrix's as the inputs of
+  `RoadPlaneScale.measure` (the road points, the normal filter and the smoother are the
+  run's own; the trajectory keeps the VO's rotations and directions, its lengths follow).
+Printed per drive:
+- the path length error of both runs against the poses;
+- the VO's direction of travel against the ground truth's, pitch (up positive) and yaw
+  differences, mean and standard deviation (deg), over the windows that moved 0.3 m or more:
+  the road normal is taken perpendicular to the direction of travel, and half a degree of
+  pitch there moves a length by several percent;
+- in the second run, the camera height the road points imply: the height given times the
+  true length over the measured one, median and quartiles over the windows; and per point
+  (points followed through their window, in the corridor, moving 3 px or more, each on its
+  own with the ground truth's motion and the window's normal), the median by distance
+  ahead. Flat in distance, it is the height (or the reference's scale); a height that
+  changes with distance is the road's pitch against the normal used.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from dashvo.api import run
+from dashvo.config import load_config
+from dashvo.options import RunOptions
+from dashvo.speed import road_scale
+from dashvo.speed.plane import plane_points, point_lengths
+
+DRIVES = ("snippet_a", "seq00_200", "raw_0005")
+BANDS_M = ((0.0, 8.0), (8.0, 12.0), (12.0, 16.0), (16.0, 25.0), (25.0, 60.0))
+MIN_TRAVEL_M = 0.3  # windows shorter than this say little about the direction of travel
+MIN_MOTION_PX = 3.0
+
+
+@dataclass
+class Reference:
+    """A KITTI drive's ground truth: camera-to-world poses (N, 3, 4) at times (N,) s."""
+
+    poses: np.ndarray
+    times: np.ndarray
+
+    @classmethod
+    def load(cls, drive: Path) -> Reference:
+        poses = np.loadtxt(drive / "poses.txt").reshape(-1, 3, 4)
+        tf = drive / "times.txt"
+        times = np.loadtxt(tf) if tf.exists() else np.arange(len(poses)) * 0.1
+        return cls(poses, times)
+
+    def motion(self, t0: float, t1: float) -> tuple[np.ndarray, np.ndarray, float]:
+        """The window's motion as `measure` takes it: the second camera's rotation in the
+        first camera's frame (3, 3), the first camera's unit direction of travel (3,), and
+        the length travelled (m)."""
+        a = self.poses[int(np.argmin(np.abs(self.times - t0)))]
+        b = self.poses[int(np.argmin(np.abs(self.times - t1)))]
+        c = a[:, :3].T @ (b[:, 3] - a[:, 3])
+        length = float(np.linalg.norm(c))
+        return a[:, :3].T @ b[:, :3], c / max(length, 1e-12), length
+
+    @property
+    def path_length(self) -> float:
+        return float(np.linalg.norm(np.diff(self.poses[:, :, 3], axis=0), axis=1).sum())
+
+
+@dataclass
+class Windows:
+    """What the spy saw, window by window, and per point for the implied heights."""
+
+    travel: list[float] = field(default_factory=list)  # m, the reference's
+    measured: list[float] = field(default_factory=list)  # m, the scale stage's (NaN: none)
+    pitch_err: list[float] = field(default_factory=list)  # deg, VO direction - reference
+    yaw_err: list[float] = field(default_factory=list)
+    pitch: list[tuple[float, float]] = field(default_factory=list)  # deg, VO's, reference's
+    point_ratio: list[np.ndarray] = field(default_factory=list)  # per point length / true
+    point_depth: list[np.ndarray] = field(default_factory=list)  # m ahead
+
+
+def _angles_deg(c: np.ndarray) -> tuple[float, float]:
+    """Pitch (up positive) and yaw (right positive) of a direction (3,) in camera axes."""
+    return (math.degrees(math.atan2(-c[1], math.hypot(c[0], c[2]))),
+            math.degrees(math.atan2(c[0], c[2])))
+
+
+def spied_run(drive: Path, ref: Reference, opts: RunOptions, rotation: bool = False,
+              direction: bool = False) -> tuple[float, Windows]:
+    """One run of `drive` (its path length, m) with `measure` watched and fed the ground
+    truth's `rotation` and/or `direction` of travel instead of the VO's."""
+    seen = Windows()
+    original = road_scale.RoadPlaneScale.measure
+
+    def spy(self, R_rel, c, moved, still, road, vo_start, vo_end, prior, t0, t1):
+        R_ref, c_ref, travel = ref.motion(t0, t1)
+        if (rotation or direction) and not still and travel > 0:
+            R_rel = R_ref if rotation else R_rel
+            c = c_ref if direction or not np.any(c) else c  # no VO direction: the reference's
+            moved = True
+        w = original(self, R_rel, c, moved, still, road, vo_start, vo_end, prior, t0, t1)
+        if travel < MIN_TRAVEL_M or not np.any(c):
+            return w
+        seen.travel.append(travel)
+        seen.measured.append(w.length * (self.height or 1.0) / self.h)
+        if not (rotation or direction):
+            c = np.asarray(c, dtype=np.float64)
+            (p, y), (pr, yr) = _angles_deg(c / np.linalg.norm(c)), _angles_deg(c_ref)
+            seen.pitch_err.append(p - pr)
+            seen.yaw_err.append(y - yr)
+            seen.pitch.append((p, pr))
+        elif rotation and direction and w.motion is not None:
+            n = w.motion[2]
+            R = R_ref.T
+            x1, x2, _, frac, _ = self._road_points(road, vo_start, vo_end, n, R, -R @ c_ref,
+                                                   prior.curvature, t1)
+            if frac is not None:
+                x1, x2 = x1[frac == 1.0], x2[frac == 1.0]
+            moved_px = np.linalg.norm((x2[:, :2] - x1[:, :2]) * self.f, axis=1)
+            keep = moved_px >= MIN_MOTION_PX
+            lam = point_lengths(x1[keep], x2[keep], R, -R @ c_ref, n, self.h)
+            seen.point_ratio.append(lam * (self.height or 1.0) / self.h / travel)
+            seen.point_depth.append(plane_points(x1[keep], n, self.h)[:, 2]
+                                    * (self.height or 1.0) / self.h)
+        return w
+
+    road_scale.RoadPlaneScale.measure = spy  # type: ignore[method-assign]
+    try:
+        result = run(drive, options=opts)
+    finally:
+        road_scale.RoadPlaneScale.measure = original  # type: ignore[method-assign]
+    return result.path_length, seen
+
+
+def report(name: str, ref: Reference, h: float, vo: tuple[float, Windows],
+           lengths: dict[str, float], fed: tuple[float, Windows]) -> None:
+    truth = ref.path_length
+    (len_vo, w_vo), (len_ref, w_ref) = vo, fed
+    print(f"\n== {name}: {truth:.1f} m of reference path")
+    print(f"path length error: as run {100 * (len_vo / truth - 1):+.1f} %; the scale stage "
+          "given the reference's " + ", ".join(f"{k} {100 * (v / truth - 1):+.1f} %"
+                                               for k, v in lengths.items())
+          + f", both {100 * (len_ref / truth - 1):+.1f} %")
+    pe, ye = np.array(w_vo.pitch_err), np.array(w_vo.yaw_err)
+    print(f"VO direction of travel - reference ({len(pe)} windows of {MIN_TRAVEL_M} m or "
+          f"more): pitch {pe.mean():+.2f} (SD {pe.std():.2f}) deg, yaw {ye.mean():+.2f} "
+          f"(SD {ye.std():.2f}) deg")
+    steps = np.diff(np.array(w_vo.pitch), axis=0)
+    print(f"  window to window, the direction's pitch changes by (SD) {steps[:, 0].std():.2f} "
+          f"deg in the VO, {steps[:, 1].std():.2f} in the reference (the camera's own pitching "
+          f"is in both; the larger has the more noise)")
+    travel, measured = np.array(w_ref.travel), np.array(w_ref.measured)
+    ok = np.isfinite(measured) & (measured > 0)
+    implied = h * travel[ok] / measured[ok]
+    q1, med, q3 = np.percentile(implied, [25, 50, 75])
+    print(f"camera height the road implies with the reference's motion ({ok.sum()} windows "
+          f"with a length): median {med:.3f} m (quartiles {q1:.3f}-{q3:.3f}); given {h:.2f}")
+    if w_ref.point_ratio:
+        ratio = np.concatenate(w_ref.point_ratio)
+        depth = np.concatenate(w_ref.point_depth)
+        good = np.isfinite(ratio) & (ratio > 0.2) & (ratio < 5.0)
+        cells = []
+        for lo, hi in BANDS_M:
+            s = good & (depth >= lo) & (depth < hi)
+            cells.append(f"{lo:.0f}-{hi:.0f} m: {h / np.median(ratio[s]):.3f} ({s.sum()})"
+                         if s.sum() >= 10 else f"{lo:.0f}-{hi:.0f} m: -")
+        print("  per point, by distance ahead (points): " + "; ".join(cells))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--drives", nargs="+", default=list(DRIVES), choices=DRIVES)
+    ap.add_argument("--camera-height", type=float, default=1.65)
+    ap.add_argument("--seed", type=int, default=None, help="speed.seed and motion.seed")
+    ap.add_argument("--config", default=None, help="a TOML configuration for both runs")
+    args = ap.parse_args()
+    data = os.environ.get("DASHVO_DATA")
+    if not data:
+        raise SystemExit("set DASHVO_DATA to the shared data folder")
+    print(f"camera height {args.camera_height} m; configuration "
+          f"{args.config or 'default'}; seed {args.seed if args.seed is not None else 'default'}")
+    for name in args.drives:
+        drive = Path(data) / "kitti" / name
+        ref = Reference.load(drive)
+        cfg = load_config(args.config)
+        if args.seed is not None:
+            cfg.speed.seed = cfg.motion.seed = args.seed
+        opts = RunOptions(camera_height=args.camera_height, config=cfg)
+        vo = spied_run(drive, ref, opts)
+        lengths = {"rotation": spied_run(drive, ref, opts, rotation=True)[0],
+                   "direction": spied_run(drive, ref, opts, direction=True)[0]}
+        fed = spied_run(drive, ref, opts, rotation=True, direction=True)
+        report(name, ref, args.camera_height, vo, lengths, fed)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,48 @@
+"""bench/scale_attribution.py hands the scale stage the reference's motion in the stage's own
+convention: a wrong transpose or sign would be measured as a plane error."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from conftest import load_bench
+
+attr = load_bench("scale_attribution")
+
+
+def rot(axis: int, deg: float) -> np.ndarray:
+    a = math.radians(deg)
+    c, s = math.cos(a), math.sin(a)
+    i, j = [k for k in range(3) if k != axis]
+    R = np.eye(3)
+    R[i, i], R[i, j], R[j, i], R[j, j] = c, -s, s, c
+    return R
+
+
+def test_reference_motion_is_what_measure_takes():
+    R1 = rot(1, 20.0) @ rot(0, -2.0)  # camera 1 turned and pitched in the world
+    R2 = R1 @ rot(1, 3.0) @ rot(2, 0.5)  # camera 2: 3 deg more yaw, a little roll
+    p1 = np.array([4.0, 0.2, -1.0])
+    p2 = p1 + R1 @ np.array([0.1, -0.02, 1.0])
+    poses = np.stack([np.c_[R1, p1], np.c_[R2, p2]])
+    ref = attr.Reference(poses, np.array([0.0, 0.1]))
+    R_rel, c, length = ref.motion(0.0, 0.1)
+    assert np.allclose(R_rel, rot(1, 3.0) @ rot(2, 0.5))
+    assert math.isclose(length, math.sqrt(0.1**2 + 0.02**2 + 1.0), rel_tol=1e-12)
+    assert np.allclose(c, np.array([0.1, -0.02, 1.0]) / length)
+    # RoadPlaneScale.measure: X2 = R X1 + T with R = R_rel^T and T = -R c length
+    R = R_rel.T
+    T = -R @ c * length
+    Xw = np.array([[1.0, 1.5, 12.0], [-3.0, 1.6, 30.0]])
+    X1 = (Xw - p1) @ R1  # world to camera 1: R1^T (Xw - p1), row by row
+    X2 = (Xw - p2) @ R2
+    assert np.allclose(X2, X1 @ R.T + T)
+
+
+def test_direction_angles():
+    assert attr._angles_deg(np.array([0.0, 0.0, 1.0])) == (0.0, 0.0)
+    pitch, yaw = attr._angles_deg(np.array([0.0, -math.sin(0.01), math.cos(0.01)]))
+    assert math.isclose(pitch, math.degrees(0.01)) and abs(yaw) < 1e-12
+    pitch, yaw = attr._angles_deg(np.array([1.0, 0.0, 1.0]) / math.sqrt(2))
+    assert math.isclose(yaw, 45.0) and pitch == 0.0
