@@ -1,7 +1,7 @@
 """Where a KITTI drive's metric length error comes from: the VO's motion or the road plane.
 
     DASHVO_DATA=../shared/data python bench/scale_attribution.py
-        [--drives snippet_a seq00_200 raw_0005] [--camera-height 1.65] [--seed 0]
+        [--drives snippet_a seq00_200 raw_0005 | FOLDER ...] [--camera-height 1.65] [--seed 0]
         [--config FILE]
 
 Each drive runs twice in this process, with the camera height given:
@@ -16,7 +16,11 @@ Printed per drive:
   differences, mean and standard deviation (deg), over the windows that moved 0.3 m or more:
   the road normal is taken perpendicular to the direction of travel, and half a degree of
   pitch there moves a length by several percent;
-- in the second run, the camera height the road points imply: the height given times the
+- the road points' own direction of travel (`road_direction`: their plane-induced homography
+  fitted with the VO's rotation, the translation and the normal free), its pitch against the
+  VO's and the reference's: a second estimate from the images, independent of the essential
+  matrix, that says which of the two the road agrees with;
+- in the run fed both, the camera height the road points imply: the height given times the
   true length over the measured one, median and quartiles over the windows; and per point
   (points followed through their window, in the corridor, moving 3 px or more, each on its
   own with the ground truth's motion and the window's normal), the median by distance
@@ -38,12 +42,19 @@ from dashvo.api import run
 from dashvo.config import load_config
 from dashvo.options import RunOptions
 from dashvo.speed import road_scale
-from dashvo.speed.plane import plane_points, point_lengths
+from dashvo.speed.plane import (
+    ground_normal,
+    normal_angles,
+    plane_points,
+    point_lengths,
+    reprojection_residuals,
+)
 
 DRIVES = ("snippet_a", "seq00_200", "raw_0005")
 BANDS_M = ((0.0, 8.0), (8.0, 12.0), (12.0, 16.0), (16.0, 25.0), (25.0, 60.0))
 MIN_TRAVEL_M = 0.3  # windows shorter than this say little about the direction of travel
 MIN_MOTION_PX = 3.0
+MIN_ROAD_POINTS = 20  # for the road's own direction of travel
 
 
 @dataclass
@@ -84,6 +95,9 @@ class Windows:
     pitch_err: list[float] = field(default_factory=list)  # deg, VO direction - reference
     yaw_err: list[float] = field(default_factory=list)
     pitch: list[tuple[float, float]] = field(default_factory=list)  # deg, VO's, reference's
+    # deg: the road points' own direction of travel, its pitch against the VO's and the
+    # reference's, the points chosen by the VO's motion and by the reference's
+    road_pitch: list[tuple[float, float, float, float]] = field(default_factory=list)
     point_ratio: list[np.ndarray] = field(default_factory=list)  # per point length / true
     point_depth: list[np.ndarray] = field(default_factory=list)  # m ahead
 
@@ -92,6 +106,62 @@ def _angles_deg(c: np.ndarray) -> tuple[float, float]:
     """Pitch (up positive) and yaw (right positive) of a direction (3,) in camera axes."""
     return (math.degrees(math.atan2(-c[1], math.hypot(c[0], c[2]))),
             math.degrees(math.atan2(c[0], c[2])))
+
+
+def road_direction(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, v0: np.ndarray,
+                   n0: np.ndarray, f: float, iterations: int = 15) -> np.ndarray:
+    """The direction of travel (3,) of camera 1 that the road points alone give: their
+    plane-induced homography `x2 ~ (R + v n^T) x1` fitted with the rotation `R` (X2 = R X1 +
+    T) held, `v = T / h` and the normal `n` (pitch, roll) free, from `v0`, `n0`; Gauss-Newton
+    on the pixel residuals, Huber-weighted at 1 px. `x1`, `x2` (N, 3) normalised."""
+    pitch, roll = normal_angles(n0)
+    theta = np.r_[v0, pitch, roll]
+
+    def residuals(th: np.ndarray) -> np.ndarray:
+        q = x1 @ (R + np.outer(th[:3], ground_normal(th[3], th[4]))).T
+        return ((q[:, :2] / q[:, 2:3] - x2[:, :2]) * f).ravel()
+
+    for _ in range(iterations):
+        r = residuals(theta)
+        J = np.empty((len(r), 5))
+        for k in range(5):  # forward differences: five parameters, a few dozen points
+            step = np.zeros(5)
+            step[k] = 1e-7
+            J[:, k] = (residuals(theta + step) - r) / 1e-7
+        worst = np.abs(r.reshape(-1, 2)).max(axis=1)
+        w = np.repeat(np.minimum(1.0, 1.0 / np.maximum(worst, 1e-9)), 2)
+        delta = -np.linalg.solve(J.T @ (J * w[:, None]) + 1e-12 * np.eye(5), J.T @ (w * r))
+        theta = theta + delta
+        if np.abs(delta).max() < 1e-9:
+            break
+    c = -R.T @ theta[:3]  # T = -R c |T|
+    return c / np.linalg.norm(c)
+
+
+def _road_pitch(scale, road, vo_start, vo_end, prior, t1: float, w, R_rel: np.ndarray,
+                c: np.ndarray) -> float:
+    """Pitch (deg) of the road points' own direction of travel in a window, the points
+    chosen as those within the window's threshold of the motion (`R_rel`, `c`, the window's
+    length and normal); NaN with fewer than MIN_ROAD_POINTS or without a length."""
+    if w.motion is None or not w.length > 0:
+        return math.nan
+    n = w.motion[2]
+    R = R_rel.T
+    t = -R @ c
+    x1, x2, _, frac, _ = scale._road_points(road, vo_start, vo_end, n, R, t, prior.curvature,
+                                            t1)
+    if frac is not None:
+        x1, x2 = x1[frac == 1.0], x2[frac == 1.0]
+    if len(x1) < MIN_ROAD_POINTS:
+        return math.nan
+    moved_px = np.linalg.norm((x2[:, :2] - x1[:, :2]) * scale.f, axis=1)
+    res = reprojection_residuals(x1, x2, R, t, n, scale.h, w.length, scale.f)
+    p = scale.pcfg
+    inl = np.isfinite(res) & (res < p.threshold_px + p.threshold_share * moved_px)
+    if inl.sum() < MIN_ROAD_POINTS:
+        return math.nan
+    return _angles_deg(road_direction(x1[inl], x2[inl], R, t * w.length / scale.h, n,
+                                      scale.f))[0]
 
 
 def spied_run(drive: Path, ref: Reference, opts: RunOptions, rotation: bool = False,
@@ -118,6 +188,11 @@ def spied_run(drive: Path, ref: Reference, opts: RunOptions, rotation: bool = Fa
             seen.pitch_err.append(p - pr)
             seen.yaw_err.append(y - yr)
             seen.pitch.append((p, pr))
+            road_p = [_road_pitch(self, road, vo_start, vo_end, prior, t1, w, R_m, c_m)
+                      for R_m, c_m in ((R_rel, c / np.linalg.norm(c)), (R_ref, c_ref))]
+            if all(math.isfinite(x) for x in road_p):
+                seen.road_pitch.append((road_p[0] - p, road_p[0] - pr, road_p[1] - p,
+                                        road_p[1] - pr))
         elif rotation and direction and w.motion is not None:
             n = w.motion[2]
             R = R_ref.T
@@ -158,6 +233,15 @@ def report(name: str, ref: Reference, h: float, vo: tuple[float, Windows],
     print(f"  window to window, the direction's pitch changes by (SD) {steps[:, 0].std():.2f} "
           f"deg in the VO, {steps[:, 1].std():.2f} in the reference (the camera's own pitching "
           f"is in both; the larger has the more noise)")
+    if w_vo.road_pitch:
+        rp = np.array(w_vo.road_pitch)
+        se = rp.std(axis=0) / math.sqrt(len(rp))
+        print(f"  the road points' own direction of travel ({len(rp)} windows with "
+              f"{MIN_ROAD_POINTS} road points or more), pitch: points chosen by the VO's "
+              f"motion {rp[:, 0].mean():+.2f} (SE {se[0]:.2f}) deg from the VO's, "
+              f"{rp[:, 1].mean():+.2f} (SE {se[1]:.2f}) from the reference's; chosen by the "
+              f"reference's motion {rp[:, 2].mean():+.2f} (SE {se[2]:.2f}) from the VO's, "
+              f"{rp[:, 3].mean():+.2f} (SE {se[3]:.2f}) from the reference's")
     travel, measured = np.array(w_ref.travel), np.array(w_ref.measured)
     ok = np.isfinite(measured) & (measured > 0)
     implied = h * travel[ok] / measured[ok]
@@ -178,18 +262,23 @@ def report(name: str, ref: Reference, h: float, vo: tuple[float, Windows],
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--drives", nargs="+", default=list(DRIVES), choices=DRIVES)
+    ap.add_argument("--drives", nargs="+", default=list(DRIVES),
+                    help="KITTI drives of the shared data by name, or folders in their layout "
+                         "(image_0/, calib.txt, poses.txt, times.txt: `dashvo synth` makes them)")
     ap.add_argument("--camera-height", type=float, default=1.65)
     ap.add_argument("--seed", type=int, default=None, help="speed.seed and motion.seed")
     ap.add_argument("--config", default=None, help="a TOML configuration for both runs")
     args = ap.parse_args()
     data = os.environ.get("DASHVO_DATA")
-    if not data:
-        raise SystemExit("set DASHVO_DATA to the shared data folder")
     print(f"camera height {args.camera_height} m; configuration "
           f"{args.config or 'default'}; seed {args.seed if args.seed is not None else 'default'}")
     for name in args.drives:
-        drive = Path(data) / "kitti" / name
+        drive = Path(name)
+        if not (drive / "poses.txt").exists():
+            if not data:
+                raise SystemExit(f"{name}: no poses.txt there; set DASHVO_DATA to find the "
+                                 "shared drives by name")
+            drive = Path(data) / "kitti" / name
         ref = Reference.load(drive)
         cfg = load_config(args.config)
         if args.seed is not None:
@@ -199,7 +288,7 @@ def main() -> None:
         lengths = {"rotation": spied_run(drive, ref, opts, rotation=True)[0],
                    "direction": spied_run(drive, ref, opts, direction=True)[0]}
         fed = spied_run(drive, ref, opts, rotation=True, direction=True)
-        report(name, ref, args.camera_height, vo, lengths, fed)
+        report(drive.name, ref, args.camera_height, vo, lengths, fed)
 
 
 if __name__ == "__main__":

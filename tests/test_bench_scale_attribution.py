@@ -46,3 +46,28 @@ def test_direction_angles():
     assert math.isclose(pitch, math.degrees(0.01)) and abs(yaw) < 1e-12
     pitch, yaw = attr._angles_deg(np.array([1.0, 0.0, 1.0]) / math.sqrt(2))
     assert math.isclose(yaw, 45.0) and pitch == 0.0
+
+
+def test_road_direction_finds_the_travel_from_road_points_alone():
+    rng = np.random.default_rng(3)
+    h, f = 1.65, 718.0
+    n = attr.ground_normal(math.radians(1.2), math.radians(-0.8))
+    # road points 5-25 m ahead, 4 m either side, on the plane n . X = h of camera 1
+    pts = np.c_[rng.uniform(-4, 4, 80), np.zeros(80), rng.uniform(5, 25, 80)]
+    pts[:, 1] = (h - n[0] * pts[:, 0] - n[2] * pts[:, 2]) / n[1]
+    c = np.array([0.02, -math.sin(math.radians(0.6)), 1.0])
+    c /= np.linalg.norm(c)
+    R = rot(1, -1.5)  # X2 = R X1 + T, a turn
+    T = -R @ c * 0.9
+    X2 = pts @ R.T + T
+    x1 = pts / pts[:, 2:3]
+    x2 = X2 / X2[:, 2:3]
+    x2[:, :2] += rng.normal(0, 0.3 / f, (80, 2))  # 0.3 px of tracking noise
+    # started from a direction 0.5 deg too high and a flat normal
+    c0 = np.array([0.02, -math.sin(math.radians(1.1)), 1.0])
+    c0 /= np.linalg.norm(c0)
+    got = attr.road_direction(x1, x2, R, -R @ c0 * 0.9 / h, attr.ground_normal(0.0), f)
+    err = math.degrees(math.acos(min(1.0, float(got @ c))))
+    assert err < 0.1
+    start = math.degrees(math.acos(min(1.0, float(c0 @ c))))
+    assert start > 0.45
