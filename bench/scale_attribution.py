@@ -164,6 +164,26 @@ def _road_pitch(scale, road, vo_start, vo_end, prior, t1: float, w, R_rel: np.nd
                                       scale.f))[0]
 
 
+def _record_points(seen: Windows, scale, road, vo_start, vo_end, prior, t1: float, w,
+                   R_rel: np.ndarray, c: np.ndarray, travel: float) -> None:
+    """Each road point's own length with the motion `R_rel`, `c` the window was measured
+    with and its normal, against the reference's length `travel` (m), and its distance
+    ahead."""
+    n = w.motion[2]
+    R = R_rel.T
+    t = -R @ (c / np.linalg.norm(c))
+    x1, x2, _, frac, _ = scale._road_points(road, vo_start, vo_end, n, R, t, prior.curvature,
+                                            t1)
+    if frac is not None:
+        x1, x2 = x1[frac == 1.0], x2[frac == 1.0]
+    moved_px = np.linalg.norm((x2[:, :2] - x1[:, :2]) * scale.f, axis=1)
+    keep = moved_px >= MIN_MOTION_PX
+    metre = (scale.height or 1.0) / scale.h
+    seen.point_ratio.append(point_lengths(x1[keep], x2[keep], R, t, n, scale.h) * metre
+                            / travel)
+    seen.point_depth.append(plane_points(x1[keep], n, scale.h)[:, 2] * metre)
+
+
 def spied_run(drive: Path, ref: Reference, opts: RunOptions, rotation: bool = False,
               direction: bool = False) -> tuple[float, Windows]:
     """One run of `drive` (its path length, m) with `measure` watched and fed the ground
@@ -193,19 +213,8 @@ def spied_run(drive: Path, ref: Reference, opts: RunOptions, rotation: bool = Fa
             if all(math.isfinite(x) for x in road_p):
                 seen.road_pitch.append((road_p[0] - p, road_p[0] - pr, road_p[1] - p,
                                         road_p[1] - pr))
-        elif rotation and direction and w.motion is not None:
-            n = w.motion[2]
-            R = R_ref.T
-            x1, x2, _, frac, _ = self._road_points(road, vo_start, vo_end, n, R, -R @ c_ref,
-                                                   prior.curvature, t1)
-            if frac is not None:
-                x1, x2 = x1[frac == 1.0], x2[frac == 1.0]
-            moved_px = np.linalg.norm((x2[:, :2] - x1[:, :2]) * self.f, axis=1)
-            keep = moved_px >= MIN_MOTION_PX
-            lam = point_lengths(x1[keep], x2[keep], R, -R @ c_ref, n, self.h)
-            seen.point_ratio.append(lam * (self.height or 1.0) / self.h / travel)
-            seen.point_depth.append(plane_points(x1[keep], n, self.h)[:, 2]
-                                    * (self.height or 1.0) / self.h)
+        if (rotation == direction) and w.motion is not None:  # as run, or fed both
+            _record_points(seen, self, road, vo_start, vo_end, prior, t1, w, R_rel, c, travel)
         return w
 
     road_scale.RoadPlaneScale.measure = spy  # type: ignore[method-assign]
@@ -242,21 +251,27 @@ def report(name: str, ref: Reference, h: float, vo: tuple[float, Windows],
               f"{rp[:, 1].mean():+.2f} (SE {se[1]:.2f}) from the reference's; chosen by the "
               f"reference's motion {rp[:, 2].mean():+.2f} (SE {se[2]:.2f}) from the VO's, "
               f"{rp[:, 3].mean():+.2f} (SE {se[3]:.2f}) from the reference's")
-    travel, measured = np.array(w_ref.travel), np.array(w_ref.measured)
+    for label, seen in (("the VO's motion (as run)", w_vo), ("the reference's motion", w_ref)):
+        _implied_heights(label, seen, h)
+
+
+def _implied_heights(label: str, seen: Windows, h: float) -> None:
+    """Print the camera height the road points imply with the motion of `label`."""
+    travel, measured = np.array(seen.travel), np.array(seen.measured)
     ok = np.isfinite(measured) & (measured > 0)
     implied = h * travel[ok] / measured[ok]
     q1, med, q3 = np.percentile(implied, [25, 50, 75])
-    print(f"camera height the road implies with the reference's motion ({ok.sum()} windows "
-          f"with a length): median {med:.3f} m (quartiles {q1:.3f}-{q3:.3f}); given {h:.2f}")
-    if w_ref.point_ratio:
-        ratio = np.concatenate(w_ref.point_ratio)
-        depth = np.concatenate(w_ref.point_depth)
+    print(f"camera height the road implies with {label} ({ok.sum()} windows with a length): "
+          f"median {med:.3f} m (quartiles {q1:.3f}-{q3:.3f}); given {h:.2f}")
+    if seen.point_ratio:
+        ratio = np.concatenate(seen.point_ratio)
+        depth = np.concatenate(seen.point_depth)
         good = np.isfinite(ratio) & (ratio > 0.2) & (ratio < 5.0)
         cells = []
         for lo, hi in BANDS_M:
-            s = good & (depth >= lo) & (depth < hi)
-            cells.append(f"{lo:.0f}-{hi:.0f} m: {h / np.median(ratio[s]):.3f} ({s.sum()})"
-                         if s.sum() >= 10 else f"{lo:.0f}-{hi:.0f} m: -")
+            sel = good & (depth >= lo) & (depth < hi)
+            cells.append(f"{lo:.0f}-{hi:.0f} m: {h / np.median(ratio[sel]):.3f} ({sel.sum()})"
+                         if sel.sum() >= 10 else f"{lo:.0f}-{hi:.0f} m: -")
         print("  per point, by distance ahead (points): " + "; ".join(cells))
 
 
