@@ -4,28 +4,28 @@
         [--drives snippet_a seq00_200 raw_0005 | FOLDER ...] [--camera-height 1.65] [--seed 0]
         [--config FILE]
 
-Each drive runs twice in this process, with the camera height given:
-- as `dashvo run` runs it;
-- with every window's length measured from the ground truth's motion over the window: its
-  rotation and direction of travel take the place of the essential matrix's as the inputs of
-  `RoadPlaneScale.measure` (the road points, the normal filter and the smoother are the
-  run's own; the trajectory keeps the VO's rotations and directions, its lengths follow).
-Printed per drive:
-- the path length error of both runs against the poses;
+Each drive runs four times in this process, with the camera height given: as `dashvo run`
+runs it, then with the ground truth's rotation, its direction of travel, and both, over
+each window, in place of the essential matrix's as the inputs of `RoadPlaneScale.measure`
+(the road points, the normal filter and the smoother are the run's own; the trajectory keeps
+the VO's rotations and directions, its lengths follow). Printed per drive:
+- the path length error of the four runs against the poses;
 - the VO's direction of travel against the ground truth's, pitch (up positive) and yaw
-  differences, mean and standard deviation (deg), over the windows that moved 0.3 m or more:
-  the road normal is taken perpendicular to the direction of travel, and half a degree of
-  pitch there moves a length by several percent;
+  differences, mean and standard deviation (deg), over the windows that moved 0.3 m or more,
+  and how much each changes from window to window (the steadier has the less noise): the
+  road normal is taken perpendicular to the direction of travel, and half a degree of pitch
+  there moves a length by several percent;
 - the road points' own direction of travel (`road_direction`: their plane-induced homography
-  fitted with the VO's rotation, the translation and the normal free), its pitch against the
-  VO's and the reference's: a second estimate from the images, independent of the essential
-  matrix, that says which of the two the road agrees with;
-- in the run fed both, the camera height the road points imply: the height given times the
-  true length over the measured one, median and quartiles over the windows; and per point
-  (points followed through their window, in the corridor, moving 3 px or more, each on its
-  own with the ground truth's motion and the window's normal), the median by distance
+  fitted with the rotation held, the translation and the normal free), its pitch against the
+  VO's and the reference's, the points chosen by (and the fit started from) the VO's motion,
+  then the reference's: a second estimate from the images, independent of the essential
+  matrix's direction, that says which of the two the road agrees with;
+- with the VO's motion and with the reference's, the camera height the road points imply:
+  the height given times the true length over the measured one, median and quartiles over
+  the windows; and per point (points followed through their window, in the corridor, moving
+  3 px or more, each on its own with the window's motion and normal), the median by distance
   ahead. Flat in distance, it is the height (or the reference's scale); a height that
-  changes with distance is the road's pitch against the normal used.
+  changes with distance is the road's pitch against the normal used, or points off the road.
 """
 
 from __future__ import annotations
