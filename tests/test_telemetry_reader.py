@@ -125,6 +125,29 @@ def test_broken_payload_skipped_others_kept():
     assert len(tel.warnings) == 1 and "payload 1" in tel.warnings[0]
 
 
+def test_gps_fix_of_several_numbers_skips_its_payload():
+    """GPSF and GPSP are one number each; a payload that gives several (found by the
+    fuzzer) is skipped with a warning, not a TypeError."""
+    from dashvo.telemetry.streams import Payload
+
+    def gps5(gpsf: bytes, repeat: int) -> bytes:
+        return devc(strm(item("TSMP", "L", struct.pack(">L", 1)),
+                         item("GPSF", "L", gpsf, 4, repeat),
+                         item("GPSP", "S", struct.pack(">H", 250)),
+                         item("SCAL", "l", struct.pack(">5l", 10000000, 10000000, 1000,
+                                                       1000, 100), 4, 5),
+                         item("GPS5", "l", struct.pack(">5l", 485000000, 85000000, 100000,
+                                                       1000, 1000), 20, 1)))
+
+    good, bad = gps5(struct.pack(">L", 3), 1), gps5(struct.pack(">2L", 3, 3), 2)
+    tel = assemble([Payload(good, 0, len(good), 0, 1), Payload(bad, 0, len(bad), 1, 2)],
+                   keys="all")
+    assert tel.streams["GPS5"].count == 1
+    assert tel.streams["GPS5"].extra["GPSF"].tolist() == [3.0]
+    assert len(tel.warnings) == 1 and "payload 1" in tel.warnings[0]
+    assert "GPSF must be one number, not 2" in tel.warnings[0]
+
+
 def test_truncated_item_raises():
     buf = devc(accl_stream(np.ones((3, 3), int), 1, 3))
     with pytest.raises(FormatError, match="truncated"):

@@ -81,6 +81,8 @@ def meta_value(buf: bytes, item: klv.Klv):
     v = klv.values(buf, item)
     if item.key in ("SCAL", "MTRX"):
         return np.asarray(v, dtype=np.float64).ravel()
+    if item.key in ("GPSF", "GPSP") and v.size != 1:
+        raise FormatError(f"{item.key} must be one number, not {v.size}")
     return v.ravel()[0].item() if v.size == 1 else v.ravel()
 
 
