@@ -49,6 +49,8 @@ from dashvo.speed.plane import (
     point_lengths,
     reprojection_residuals,
 )
+from dashvo.trajectory.poses import path_length
+from dashvo.trajectory.readers import read_kitti, read_times
 
 DRIVES = ("snippet_a", "seq00_200", "raw_0005")
 BANDS_M = ((0.0, 8.0), (8.0, 12.0), (12.0, 16.0), (16.0, 25.0), (25.0, 60.0))
@@ -59,17 +61,18 @@ MIN_ROAD_POINTS = 20  # for the road's own direction of travel
 
 @dataclass
 class Reference:
-    """A KITTI drive's ground truth: camera-to-world poses (N, 3, 4) at times (N,) s."""
+    """A KITTI drive's ground truth: camera-to-world poses (N, 4, 4) at times (N,) s."""
 
     poses: np.ndarray
     times: np.ndarray
 
     @classmethod
     def load(cls, drive: Path) -> Reference:
-        poses = np.loadtxt(drive / "poses.txt").reshape(-1, 3, 4)
+        """poses.txt, and times.txt or KITTI odometry's 10 Hz without one."""
         tf = drive / "times.txt"
-        times = np.loadtxt(tf) if tf.exists() else np.arange(len(poses)) * 0.1
-        return cls(poses, times)
+        gt = read_kitti(drive / "poses.txt", read_times(tf) if tf.exists() else None, fps=10.0)
+        assert gt.times is not None
+        return cls(gt.poses, gt.times)
 
     def motion(self, t0: float, t1: float) -> tuple[np.ndarray, np.ndarray, float]:
         """The window's motion as `measure` takes it: the second camera's rotation in the
@@ -77,13 +80,9 @@ class Reference:
         the length travelled (m)."""
         a = self.poses[int(np.argmin(np.abs(self.times - t0)))]
         b = self.poses[int(np.argmin(np.abs(self.times - t1)))]
-        c = a[:, :3].T @ (b[:, 3] - a[:, 3])
+        c = a[:3, :3].T @ (b[:3, 3] - a[:3, 3])
         length = float(np.linalg.norm(c))
-        return a[:, :3].T @ b[:, :3], c / max(length, 1e-12), length
-
-    @property
-    def path_length(self) -> float:
-        return float(np.linalg.norm(np.diff(self.poses[:, :, 3], axis=0), axis=1).sum())
+        return a[:3, :3].T @ b[:3, :3], c / max(length, 1e-12), length
 
 
 @dataclass
@@ -92,8 +91,7 @@ class Windows:
 
     travel: list[float] = field(default_factory=list)  # m, the reference's
     measured: list[float] = field(default_factory=list)  # m, the scale stage's (NaN: none)
-    pitch_err: list[float] = field(default_factory=list)  # deg, VO direction - reference
-    yaw_err: list[float] = field(default_factory=list)
+    yaw_err: list[float] = field(default_factory=list)  # deg, VO direction - reference
     pitch: list[tuple[float, float]] = field(default_factory=list)  # deg, VO's, reference's
     # deg: the road points' own direction of travel, its pitch against the VO's and the
     # reference's, the points chosen by the VO's motion and by the reference's
@@ -138,6 +136,18 @@ def road_direction(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, v0: np.ndarray
     return c / np.linalg.norm(c)
 
 
+def _full_window_points(scale, road, vo_start, vo_end, prior, t1: float, n: np.ndarray,
+                        R: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The window's road points in the corridor (`RoadPlaneScale._road_points` for the
+    motion R (X2 = R X1 + T), t unit, and the normal n), those followed through the window:
+    (M, 3) normalised, at its start and end."""
+    x1, x2, _, frac, _ = scale._road_points(road, vo_start, vo_end, n, R, t, prior.curvature,
+                                            t1)
+    if frac is not None:
+        x1, x2 = x1[frac == 1.0], x2[frac == 1.0]
+    return x1, x2
+
+
 def _road_pitch(scale, road, vo_start, vo_end, prior, t1: float, w, R_rel: np.ndarray,
                 c: np.ndarray) -> float:
     """Pitch (deg) of the road points' own direction of travel in a window, the points
@@ -148,10 +158,7 @@ def _road_pitch(scale, road, vo_start, vo_end, prior, t1: float, w, R_rel: np.nd
     n = w.motion[2]
     R = R_rel.T
     t = -R @ c
-    x1, x2, _, frac, _ = scale._road_points(road, vo_start, vo_end, n, R, t, prior.curvature,
-                                            t1)
-    if frac is not None:
-        x1, x2 = x1[frac == 1.0], x2[frac == 1.0]
+    x1, x2 = _full_window_points(scale, road, vo_start, vo_end, prior, t1, n, R, t)
     if len(x1) < MIN_ROAD_POINTS:
         return math.nan
     moved_px = np.linalg.norm((x2[:, :2] - x1[:, :2]) * scale.f, axis=1)
@@ -168,20 +175,15 @@ def _record_points(seen: Windows, scale, road, vo_start, vo_end, prior, t1: floa
                    R_rel: np.ndarray, c: np.ndarray, travel: float) -> None:
     """Each road point's own length with the motion `R_rel`, `c` the window was measured
     with and its normal, against the reference's length `travel` (m), and its distance
-    ahead."""
+    ahead (m: the runs are metric)."""
     n = w.motion[2]
     R = R_rel.T
     t = -R @ (c / np.linalg.norm(c))
-    x1, x2, _, frac, _ = scale._road_points(road, vo_start, vo_end, n, R, t, prior.curvature,
-                                            t1)
-    if frac is not None:
-        x1, x2 = x1[frac == 1.0], x2[frac == 1.0]
+    x1, x2 = _full_window_points(scale, road, vo_start, vo_end, prior, t1, n, R, t)
     moved_px = np.linalg.norm((x2[:, :2] - x1[:, :2]) * scale.f, axis=1)
     keep = moved_px >= MIN_MOTION_PX
-    metre = (scale.height or 1.0) / scale.h
-    seen.point_ratio.append(point_lengths(x1[keep], x2[keep], R, t, n, scale.h) * metre
-                            / travel)
-    seen.point_depth.append(plane_points(x1[keep], n, scale.h)[:, 2] * metre)
+    seen.point_ratio.append(point_lengths(x1[keep], x2[keep], R, t, n, scale.h) / travel)
+    seen.point_depth.append(plane_points(x1[keep], n, scale.h)[:, 2])
 
 
 def spied_run(drive: Path, ref: Reference, opts: RunOptions, rotation: bool = False,
@@ -201,11 +203,10 @@ def spied_run(drive: Path, ref: Reference, opts: RunOptions, rotation: bool = Fa
         if travel < MIN_TRAVEL_M or not np.any(c):
             return w
         seen.travel.append(travel)
-        seen.measured.append(w.length * (self.height or 1.0) / self.h)
+        seen.measured.append(w.length)  # m: the runs are metric
         if not (rotation or direction):
             c = np.asarray(c, dtype=np.float64)
             (p, y), (pr, yr) = _angles_deg(c / np.linalg.norm(c)), _angles_deg(c_ref)
-            seen.pitch_err.append(p - pr)
             seen.yaw_err.append(y - yr)
             seen.pitch.append((p, pr))
             road_p = [_road_pitch(self, road, vo_start, vo_end, prior, t1, w, R_m, c_m)
@@ -227,18 +228,19 @@ def spied_run(drive: Path, ref: Reference, opts: RunOptions, rotation: bool = Fa
 
 def report(name: str, ref: Reference, h: float, vo: tuple[float, Windows],
            lengths: dict[str, float], fed: tuple[float, Windows]) -> None:
-    truth = ref.path_length
+    truth = path_length(ref.poses[:, :3, 3])
     (len_vo, w_vo), (len_ref, w_ref) = vo, fed
     print(f"\n== {name}: {truth:.1f} m of reference path")
     print(f"path length error: as run {100 * (len_vo / truth - 1):+.1f} %; the scale stage "
           "given the reference's " + ", ".join(f"{k} {100 * (v / truth - 1):+.1f} %"
                                                for k, v in lengths.items())
           + f", both {100 * (len_ref / truth - 1):+.1f} %")
-    pe, ye = np.array(w_vo.pitch_err), np.array(w_vo.yaw_err)
+    pitch = np.array(w_vo.pitch)  # (windows, 2): the VO's, the reference's
+    pe, ye = pitch[:, 0] - pitch[:, 1], np.array(w_vo.yaw_err)
     print(f"VO direction of travel - reference ({len(pe)} windows of {MIN_TRAVEL_M} m or "
           f"more): pitch {pe.mean():+.2f} (SD {pe.std():.2f}) deg, yaw {ye.mean():+.2f} "
           f"(SD {ye.std():.2f}) deg")
-    steps = np.diff(np.array(w_vo.pitch), axis=0)
+    steps = np.diff(pitch, axis=0)
     print(f"  window to window, the direction's pitch changes by (SD) {steps[:, 0].std():.2f} "
           f"deg in the VO, {steps[:, 1].std():.2f} in the reference (the camera's own pitching "
           f"is in both; the larger has the more noise)")

@@ -25,7 +25,9 @@ def test_reference_motion_is_what_measure_takes():
     R2 = R1 @ rot(1, 3.0) @ rot(2, 0.5)  # camera 2: 3 deg more yaw, a little roll
     p1 = np.array([4.0, 0.2, -1.0])
     p2 = p1 + R1 @ np.array([0.1, -0.02, 1.0])
-    poses = np.stack([np.c_[R1, p1], np.c_[R2, p2]])
+    poses = np.tile(np.eye(4), (2, 1, 1))
+    poses[0, :3] = np.c_[R1, p1]
+    poses[1, :3] = np.c_[R2, p2]
     ref = attr.Reference(poses, np.array([0.0, 0.1]))
     R_rel, c, length = ref.motion(0.0, 0.1)
     assert np.allclose(R_rel, rot(1, 3.0) @ rot(2, 0.5))
