@@ -161,6 +161,18 @@ def test_raw_split_by_repeating_device_id():
     assert len(payloads) == 3
 
 
+def test_raw_split_reads_a_device_id_only_inside_its_devc():
+    """Two empty DEVCs followed by a DVID cut short (the fuzzer's input in
+    tests/fuzz/regressions): the DVID is not the second DEVC's, so both have none and each is
+    a payload; no struct.error."""
+    data = b"DEVC\0\0\0\0" * 2 + b"DVIDEC\xfd"
+    payloads = read_raw_payloads(data, [])
+    assert [(p.start, p.end) for p in payloads] == [(0, 8), (8, 16)]
+    # a DVID whose size reaches past its DEVC is cut at the DEVC's end
+    p = devc(accl_stream(np.ones((1, 3), int), 1, 1), dvid=3)
+    assert len(read_raw_payloads(p + p, [])) == 2
+
+
 # ---- real data ----
 STREAM_FILES = ["fusion", "hero05", "hero06", "hero06+ble", "hero07", "hero11", "hero13", "karma"]
 

@@ -141,9 +141,10 @@ def read_raw_payloads(data: bytes, warnings: list[str], name: str = "") -> list[
                             f"{end - off - 8} bytes left); stopped there")
             break
         dvid = b""
-        if data[off + 8:off + 12] == b"DVID":
+        body_end = off + 8 + length
+        if length >= 8 and data[off + 8:off + 12] == b"DVID":  # its DVID lies inside it
             _, _, s2, r2 = unpack(data, off + 8)
-            dvid = data[off + 16:off + 16 + s2 * r2]
+            dvid = data[off + 16:min(off + 16 + s2 * r2, body_end)]
         if dvid in seen:
             payloads.append(Payload(data, cur_start, off))
             seen = set()
