@@ -337,7 +337,7 @@ def test_road_points_lost_at_highway_speed_are_looked_for_on_the_warped_frame(hi
     in 8 of 67 windows and the path reads -4.4 %; the default (`lk_retry = "auto"`) sees the
     windows fail, looks for the points it loses again on the frame warped by the road's
     predicted motion, and measures 58 windows, the path within 3 % (+1.2 %; other synthetic
-    highways, README: 640x360 seeds 1-3 -0.3, +3.8, +0.2 %, 640x480 seed 5 +0.9 %)."""
+    highways, docs/accuracy.md: 640x360 seeds 1-3 -0.3, +3.8, +0.2 %, 640x480 seed 5 +0.9 %)."""
     seq = highway480
     s = _run(tmp_path / "o", seq, "--camera-height", 1.5)
     assert abs(s["speed"]["vs_ground_truth"]["path_length_error"]) < 0.03
