@@ -264,3 +264,22 @@ def ctrl_c_to_main_thread() -> None:
     """A real SIGINT to the main thread: it interrupts a blocking wait there, as Ctrl-C does
     (`_thread.interrupt_main` only sets a flag that a blocked lock never looks at)."""
     signal.pthread_kill(threading.main_thread().ident, signal.SIGINT)
+
+
+def write_grey_clip(path: Path, frames: list[np.ndarray], rotation_deg: float | None = None
+                    ) -> None:
+    """A lossless H.264 clip of grey `frames` (x264 at qp 0: the luma plane exactly), with a
+    display rotation (deg, counter-clockwise) in its container when given."""
+    import av
+
+    with av.open(str(path), "w") as c:
+        s = c.add_stream("libx264", rate=10)
+        s.height, s.width = frames[0].shape
+        s.pix_fmt = "yuv420p"
+        s.options = {"qp": "0", "preset": "ultrafast"}
+        if rotation_deg is not None:
+            s.set_display_rotation(rotation_deg)
+        for f in frames:
+            c.mux(s.encode(av.VideoFrame.from_ndarray(np.ascontiguousarray(f), format="gray")))
+        c.mux(s.encode())
+

@@ -3,6 +3,7 @@
 import cv2
 import numpy as np
 import pytest
+from conftest import write_grey_clip
 
 from dashvo.errors import InputError
 from dashvo.input import open_source
@@ -82,3 +83,30 @@ def test_decode_thread_gives_the_same_frames_and_times(data_dir, clip):
         assert np.array_equal(a.image, b.image)
         n += 1
     assert n == (315 if clip.endswith(".mp4") else 51)
+
+
+@pytest.mark.parametrize("rotation", [90, -90, 180])
+def test_video_frames_are_turned_upright_by_the_display_rotation(tmp_path, rotation):
+    """A phone held upright or upside down stores its frames turned and a display rotation to
+    show them by: the frames come upright, at the upright frame's processing size, equal to
+    those of the same footage stored upright (scaled too: 240x160 to 120 px wide)."""
+    rng = np.random.default_rng(1)
+    upright = [cv2.GaussianBlur(rng.integers(0, 256, (160, 240), dtype=np.uint8), (5, 5), 0)
+               for _ in range(3)]
+    write_grey_clip(tmp_path / "up.mp4", upright)
+    turned = [np.rot90(f, -rotation // 90) for f in upright]  # showing it turns it back
+    write_grey_clip(tmp_path / "turned.mp4", turned, rotation)
+    for width, exact in ((800, True), (120, False)):
+        ref = [f.image for f in open_source(tmp_path / "up.mp4", width)]
+        src = open_source(tmp_path / "turned.mp4", width)
+        got = [f.image for f in src]
+        assert (src.width, src.height) == (240, 160)
+        assert got[0].shape == ref[0].shape == (src.out_height, src.out_width)
+        for a, b in zip(ref, got):
+            d = np.abs(a.astype(int) - b.astype(int))
+            # unscaled: the same pixels; scaled: libswscale averages the other axis first
+            assert d.max() == 0 if exact else (d.max() <= 1 and d.mean() < 0.1)
+        assert src.describe()["rotation_deg"] == rotation % 360
+    raw = open_source(tmp_path / "turned.mp4", 800, autorotate=False)
+    assert next(iter(raw)).image.shape == turned[0].shape
+    assert "rotation_deg" not in raw.describe()

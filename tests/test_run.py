@@ -8,6 +8,7 @@ import sys
 import cv2
 import numpy as np
 import pytest
+from conftest import write_grey_clip
 
 from dashvo.cli.main import main
 from dashvo.config import load_config
@@ -163,3 +164,30 @@ def test_a_plain_run_does_not_load_scipy(data_dir):
                           timeout=300)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip().splitlines()[-1] == "[]"
+
+
+def test_a_video_stored_sideways_runs_as_the_upright_one(data_dir, tmp_path):
+    """snippet_a's first 24 frames in two lossless clips: upright, and stored turned a quarter
+    turn clockwise with a display rotation of 90 deg (what a phone held the other way
+    writes). Turned upright on reading, the second gives the same trajectory, bit for bit,
+    and its summary says how it was stored; with `input.autorotate = false` it does not
+    (the VO then sees the road on the image's side)."""
+    names = sorted((data_dir / "kitti/snippet_a/image_0").glob("*.png"))[:24]
+    frames = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in names]
+    write_grey_clip(tmp_path / "up.mp4", frames)
+    write_grey_clip(tmp_path / "turned.mp4", [np.rot90(f, -1) for f in frames], 90)
+    cfg = tmp_path / "full.toml"  # no downscaling: the same pixels in both
+    cfg.write_text("[input]\nprocess_width = 1300\n")
+    for name in ("up", "turned"):
+        assert main(["run", str(tmp_path / f"{name}.mp4"), "--out", str(tmp_path / name),
+                     "--config", str(cfg), "--fov", "82", "-q"]) == 0
+    up = (tmp_path / "up" / "trajectory.tum").read_text()
+    assert (tmp_path / "turned" / "trajectory.tum").read_text() == up
+    summary = json.loads((tmp_path / "turned" / "summary.json").read_text())
+    assert summary["input"]["rotation_deg"] == 90
+    assert (summary["input"]["width"], summary["input"]["stored_width"]) == (1226, 370)
+    cfg.write_text("[input]\nprocess_width = 1300\nautorotate = false\n")
+    assert main(["run", str(tmp_path / "turned.mp4"), "--out", str(tmp_path / "raw"),
+                 "--config", str(cfg), "--fov", "82", "-q"]) == 0
+    raw = json.loads((tmp_path / "raw" / "summary.json").read_text())["input"]
+    assert (raw["width"], raw["height"]) == (370, 1226) and "rotation_deg" not in raw

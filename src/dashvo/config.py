@@ -35,6 +35,9 @@ class InputConfig:
     # live sources (capture devices, stream URLs; a video file then plays as if live): drop
     # the frames the pipeline has no time for, rather than make the stream wait
     realtime: bool = False
+    # turn a video's frames upright by the display rotation its container gives (a phone
+    # held upright or upside down records sideways frames and a rotation to show them by)
+    autorotate: bool = True
 
 
 @dataclass

@@ -144,7 +144,7 @@ def run_pipeline(input_path: str | os.PathLike, config: Config,
     With `rotation_prior` (the input's gyro) each motion window uses its rotation
     (`config.imu`, dashvo.motion.prior_motion)."""
     source = open_source(os.fspath(input_path), config.input.process_width, fps,
-                         realtime=config.input.realtime)
+                         realtime=config.input.realtime, autorotate=config.input.autorotate)
     camera = resolve_camera(source, camera_file, fov_deg)
     cam = camera.scaled(source.out_width, source.out_height)
     stage = speed_factory(cam) if speed_factory else None

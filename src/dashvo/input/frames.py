@@ -13,6 +13,7 @@ import re
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -46,6 +47,13 @@ class Frame:
     index: int
     time: float
     image: np.ndarray
+
+
+def quarter_turns(rotation_deg: float) -> int:
+    """Quarter turns (0-3, counter-clockwise as shown) nearest a display rotation in degrees,
+    counter-clockwise (PyAV's `VideoFrame.rotation`, libavutil's display matrix: a phone held
+    upright or upside down records its frames sideways and says so there)."""
+    return int(round(rotation_deg / 90.0)) % 4
 
 
 def processing_size(width: int, height: int, max_width: int) -> tuple[int, int]:
@@ -123,12 +131,16 @@ class FrameSource:
 
 
 class VideoSource(FrameSource):
-    """A video file decoded by PyAV; times are the container's presentation times."""
+    """A video file decoded by PyAV; times are the container's presentation times. With
+    `autorotate` (as players and ffmpeg do) the frames are turned upright by the rotation
+    the container's display matrix gives, to the nearest quarter turn (its flips are not
+    applied): `width` and `height` are then the upright frame's, the size a camera file made
+    from the same video refers to."""
 
     kind = "video"
 
     def __init__(self, path: Path, max_width: int, prefetch_frames: int = PREFETCH_FRAMES,
-                 codec_threads: int = 0):
+                 codec_threads: int = 0, autorotate: bool = True):
         import av
 
         self._av = av
@@ -151,9 +163,18 @@ class VideoSource(FrameSource):
                 self._duration = container.duration / 1e6  # av.time_base: microseconds
             if not self._frames and self._duration and self._fps:
                 self._frames = int(round(self._duration * self._fps))
+            self.rotation_deg = _first_frame_rotation(av, container, stream) if autorotate \
+                else 0.0
         if not width or not height:
             raise InputError(f"{path}: the video stream has no frame size")
+        self.turns = quarter_turns(self.rotation_deg)
+        self.stored_size = (width, height)
+        if self.turns % 2:
+            width, height = height, width
         super().__init__(path, width, height, max_width, prefetch_frames)
+        # libswscale scales the frame as stored; it is turned upright after
+        self._decode_size = ((self.out_height, self.out_width) if self.turns % 2
+                             else (self.out_width, self.out_height))
         # libav's own decoding threads (frame and slice threading): one per core. FFmpeg's
         # default, one more, held 38 MB more decoding 4K HEVC here and was no faster with the
         # pipeline busy on the same cores (bench/decode.py, bench/throughput.py).
@@ -171,6 +192,13 @@ class VideoSource(FrameSource):
     @property
     def duration_s(self) -> float | None:
         return self._duration
+
+    def describe(self) -> dict:
+        d = super().describe()
+        if self.turns:
+            d |= {"rotation_deg": 90 * self.turns, "stored_width": self.stored_size[0],
+                  "stored_height": self.stored_size[1]}
+        return d
 
     def _read(self) -> Iterator[Frame]:
         av = self._av
@@ -193,9 +221,11 @@ class VideoSource(FrameSource):
                         t0 = t
                     # libswscale: grey at the processing size in one pass, from the YUV planes
                     image = frame.to_ndarray(
-                        format="gray", width=self.out_width, height=self.out_height,
-                        interpolation="AREA",
+                        format="gray", width=self._decode_size[0],
+                        height=self._decode_size[1], interpolation="AREA",
                     )
+                    if self.turns:
+                        image = np.rot90(image, self.turns)
                     yield Frame(index, float(t - t0), np.ascontiguousarray(image))
                     index += 1
             except av.error.FFmpegError as exc:
@@ -205,6 +235,17 @@ class VideoSource(FrameSource):
             self.decoded = index
             if self._frames and index < self._frames - max(2, TRUNCATION_SLACK * self._frames):
                 self.truncated = True  # the data ends before the frames the index announces
+
+
+def _first_frame_rotation(av: Any, container: Any, stream: Any) -> float:
+    """The display rotation (deg, counter-clockwise) of the first frame that decodes; 0 when
+    none does here (the frames' own reading then says why)."""
+    try:
+        for frame in container.decode(stream):
+            return float(frame.rotation)
+    except (av.error.FFmpegError, ValueError):
+        pass
+    return 0.0
 
 
 def _read_times(path: Path, n: int) -> np.ndarray:

@@ -17,11 +17,13 @@ from dashvo.input.live import LiveKind, LiveSource, live_kind
 
 
 def open_source(path: str | Path, max_width: int = 800, fps: float | None = None,
-                prefetch_frames: int = PREFETCH_FRAMES, realtime: bool = False) -> FrameSource:
+                prefetch_frames: int = PREFETCH_FRAMES, realtime: bool = False,
+                autorotate: bool = True) -> FrameSource:
     """Open a video file, image folder, KITTI sequence folder, capture device or stream URL
     for streaming; frames are read `prefetch_frames` ahead on a thread of their own (0: on the
     caller's thread). `realtime`: a live source drops the frames the pipeline has no time for
-    (see `dashvo.input.live`)."""
+    (see `dashvo.input.live`). `autorotate`: a video file's frames are turned upright by its
+    display rotation (`VideoSource`)."""
     kind = live_kind(path)
     if kind is not None:
         return LiveSource(str(path), max_width, realtime, kind)
@@ -36,4 +38,4 @@ def open_source(path: str | Path, max_width: int = 800, fps: float | None = None
         return ImageFolderSource(p, max_width, fps, prefetch_frames=prefetch_frames)
     if p.suffix.lower() in IMAGE_SUFFIXES:
         raise InputError(f"{p} is a single image; give the folder that holds the sequence")
-    return VideoSource(p, max_width, prefetch_frames)
+    return VideoSource(p, max_width, prefetch_frames, autorotate=autorotate)
