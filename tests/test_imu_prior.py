@@ -257,3 +257,24 @@ def test_the_gyros_translation_fit_keeps_its_own_samples():
     b = estimate_with_prior(p0, p1, K, MotionConfig(lmeds_hypotheses=7), R, cfg)
     assert a.status == "ok" and np.array_equal(a.direction, b.direction)
     assert math.degrees(math.acos(np.clip(a.direction @ c, -1, 1))) < 2.0
+
+
+@pytest.mark.parametrize("with_image", [False, True])
+def test_a_turned_prior_gives_the_rotations_in_the_turned_axes(with_image):
+    """A video turned upright by a quarter turn: the prior's rotations are M R M^T, with
+    CORI/IORI's correction turned alike (dashvo.input.frames.upright_axes)."""
+    from dashvo.input.frames import upright_axes
+
+    g = gyro()
+    image = None
+    if with_image:
+        t = np.arange(0, 12, 0.1)
+        Qc = np.array([rotvec_to_rot(np.array([0.1, 0.2 * s, 0.05])) for s in np.sin(t)])
+        Qi = np.array([rotvec_to_rot(np.array([0.02 * s, 0.0, 0.1])) for s in np.cos(t)])
+        image = ImageOrientation(t, Qc, Qi)
+    prior = RotationPrior(g, image, offset=0.2, gyro_lag=0.01)
+    M = upright_axes(1)
+    turned = prior.turned(M)
+    for t0, t1 in zip(*windows()):
+        assert np.allclose(turned.rotation(t0, t1), M @ prior.rotation(t0, t1) @ M.T)
+    assert turned.frame is prior.frame and turned.offset == prior.offset

@@ -110,3 +110,22 @@ def test_video_frames_are_turned_upright_by_the_display_rotation(tmp_path, rotat
     raw = open_source(tmp_path / "turned.mp4", 800, autorotate=False)
     assert next(iter(raw)).image.shape == turned[0].shape
     assert "rotation_deg" not in raw.describe()
+
+
+@pytest.mark.parametrize("turns", [1, 2, 3])
+def test_upright_axes_move_points_as_np_rot90_moves_their_pixels(turns):
+    """A point's pixel in the stored frame, turned by np.rot90, is where the upright camera
+    (axes `upright_axes`) projects it: the trajectory and the gyro follow the image."""
+    from dashvo.input.frames import upright_axes
+
+    h, w, f = 40, 60, 50.0
+    stored = np.zeros((h, w), np.uint8)
+    X = np.array([7.0, -3.0, 20.0])
+    u, v = f * X[0] / X[2] + (w - 1) / 2, f * X[1] / X[2] + (h - 1) / 2
+    stored[int(round(v)), int(round(u))] = 255
+    up = np.rot90(stored, turns)
+    Y = upright_axes(turns) @ X
+    hu, wu = up.shape
+    pu, pv = f * Y[0] / Y[2] + (wu - 1) / 2, f * Y[1] / Y[2] + (hu - 1) / 2
+    assert np.argwhere(up == 255).tolist() == [[int(round(pv)), int(round(pu))]]
+    assert np.allclose(upright_axes(turns) @ upright_axes(4 - turns), np.eye(3))

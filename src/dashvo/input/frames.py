@@ -56,6 +56,14 @@ def quarter_turns(rotation_deg: float) -> int:
     return int(round(rotation_deg / 90.0)) % 4
 
 
+def upright_axes(turns: int) -> np.ndarray:
+    """(3, 3) rotation from the stored frames' camera axes to the upright frames' (x right,
+    y down, z forward) after `turns` quarter turns counter-clockwise (`np.rot90`): a point X
+    of the stored camera is `M @ X` to the upright one (a quarter turn: x' = y, y' = -x)."""
+    quarter = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    return np.linalg.matrix_power(quarter, turns % 4)
+
+
 def processing_size(width: int, height: int, max_width: int) -> tuple[int, int]:
     """The (width, height) frames are processed at: downscaled to `max_width`, never upscaled."""
     if width <= max_width:

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import numpy as np
@@ -113,6 +113,14 @@ class RotationPrior:
     @property
     def frame(self) -> PriorFrame:
         return PriorFrame.BODY if self.image is None else PriorFrame.IMAGE
+
+    def turned(self, M: np.ndarray) -> RotationPrior:
+        """The same prior in camera axes turned by M (3, 3) (a video turned upright,
+        `dashvo.input.frames.upright_axes`): every rotation R becomes M R M^T."""
+        image = self.image
+        if image is not None:
+            image = ImageOrientation(image.t, M @ image.Qc @ M.T, M @ image.Qi @ M.T)
+        return replace(self, gyro=GyroSamples(self.gyro.t, self.gyro.omega @ M.T), image=image)
 
     @property
     def span(self) -> tuple[float, float]:
