@@ -96,6 +96,7 @@ def test_video_frames_are_turned_upright_by_the_display_rotation(tmp_path, rotat
     write_grey_clip(tmp_path / "up.mp4", upright)
     turned = [np.rot90(f, -rotation // 90) for f in upright]  # showing it turns it back
     write_grey_clip(tmp_path / "turned.mp4", turned, rotation)
+    ref_full = [f.image for f in open_source(tmp_path / "up.mp4", 800)]
     for width, exact in ((800, True), (120, False)):
         ref = [f.image for f in open_source(tmp_path / "up.mp4", width)]
         src = open_source(tmp_path / "turned.mp4", width)
@@ -107,6 +108,9 @@ def test_video_frames_are_turned_upright_by_the_display_rotation(tmp_path, rotat
             # unscaled: the same pixels; scaled: libswscale averages the other axis first
             assert d.max() == 0 if exact else (d.max() <= 1 and d.mean() < 0.1)
         assert src.describe()["rotation_deg"] == rotation % 360
+    live = open_source(tmp_path / "turned.mp4", 800, realtime=True)  # played as if live
+    assert live.kind == "live" and (live.width, live.height) == (240, 160)
+    assert np.array_equal(next(iter(live)).image, ref_full[0])
     raw = open_source(tmp_path / "turned.mp4", 800, autorotate=False)
     assert next(iter(raw)).image.shape == turned[0].shape
     assert "rotation_deg" not in raw.describe()

@@ -20,7 +20,7 @@ from dashvo.camera.io import read_camera
 from dashvo.camera.model import DEFAULT_HFOV_DEG, CameraModel
 from dashvo.config import Config, config_to_dict
 from dashvo.errors import TrackingError
-from dashvo.input.frames import FrameSource, VideoSource, upright_axes
+from dashvo.input.frames import FrameSource, upright_axes
 from dashvo.input.sources import open_source
 from dashvo.motion.prior_motion import GyroPriorSession, ImuPriorReport
 from dashvo.pipeline import FrameObserver, Gap, VisualOdometry
@@ -154,7 +154,7 @@ def run_pipeline(input_path: str | os.PathLike, config: Config,
         scale = stage
     elif stage is not None:
         speed = stage
-    if rotation_prior is not None and isinstance(source, VideoSource) and source.turns:
+    if rotation_prior is not None and source.turns:
         rotation_prior = rotation_prior.turned(upright_axes(source.turns))  # gyro axes too
     imu = GyroPriorSession(rotation_prior, config.imu) if rotation_prior is not None else None
     vo = VisualOdometry(cam, config, speed, source.fps, scale=scale, imu=imu)

@@ -78,11 +78,20 @@ class FrameSource:
     kind = "frames"
 
     def __init__(self, path: Path, width: int, height: int, max_width: int,
-                 prefetch_frames: int = PREFETCH_FRAMES):
+                 prefetch_frames: int = PREFETCH_FRAMES, turns: int = 0):
         self.path = path
         self.prefetch_frames = prefetch_frames
-        self.width, self.height = width, height  # as stored
+        # `turns` quarter turns (counter-clockwise) bring the stored (width, height) upright;
+        # width and height are the upright frame's, what a camera file refers to
+        self.turns = turns % 4
+        self.stored_size = (width, height)
+        if self.turns % 2:
+            width, height = height, width
+        self.width, self.height = width, height
         self.out_width, self.out_height = processing_size(width, height, max_width)
+        # a decoder scales the frame as stored (libswscale); `upright` turns it after
+        self.decode_size = ((self.out_height, self.out_width) if self.turns % 2
+                            else (self.out_width, self.out_height))
         self.camera: CameraModel | None = None  # a camera that comes with the input (KITTI)
         self.ground_truth: Path | None = None  # poses.txt that comes with a KITTI sequence
         self.truncated = False  # set when decoding stopped early at damaged data
@@ -105,6 +114,10 @@ class FrameSource:
 
     def _read(self) -> Iterator[Frame]:  # pragma: no cover - abstract
         raise NotImplementedError
+
+    def upright(self, image: np.ndarray) -> np.ndarray:
+        """A decoded (H, W) frame as stored, turned upright and contiguous."""
+        return np.ascontiguousarray(np.rot90(image, self.turns) if self.turns else image)
 
     @property
     def duration_s(self) -> float | None:
@@ -132,6 +145,9 @@ class FrameSource:
             "fps": self.fps,
             "frame_count": self.frame_count,
         }
+        if self.turns:
+            d |= {"rotation_deg": 90 * self.turns, "stored_width": self.stored_size[0],
+                  "stored_height": self.stored_size[1]}
         if self.truncated:
             d |= {"truncated": True, "decoded_frames": self.decoded,
                   "announced_duration_s": self.duration_s}
@@ -171,18 +187,11 @@ class VideoSource(FrameSource):
                 self._duration = container.duration / 1e6  # av.time_base: microseconds
             if not self._frames and self._duration and self._fps:
                 self._frames = int(round(self._duration * self._fps))
-            self.rotation_deg = _first_frame_rotation(av, container, stream) if autorotate \
-                else 0.0
+            rotation = first_frame_rotation(container, stream) if autorotate else 0.0
         if not width or not height:
             raise InputError(f"{path}: the video stream has no frame size")
-        self.turns = quarter_turns(self.rotation_deg)
-        self.stored_size = (width, height)
-        if self.turns % 2:
-            width, height = height, width
-        super().__init__(path, width, height, max_width, prefetch_frames)
-        # libswscale scales the frame as stored; it is turned upright after
-        self._decode_size = ((self.out_height, self.out_width) if self.turns % 2
-                             else (self.out_width, self.out_height))
+        super().__init__(path, width, height, max_width, prefetch_frames,
+                         quarter_turns(rotation))
         # libav's own decoding threads (frame and slice threading): one per core. FFmpeg's
         # default, one more, held 38 MB more decoding 4K HEVC here and was no faster with the
         # pipeline busy on the same cores (bench/decode.py, bench/throughput.py).
@@ -200,13 +209,6 @@ class VideoSource(FrameSource):
     @property
     def duration_s(self) -> float | None:
         return self._duration
-
-    def describe(self) -> dict:
-        d = super().describe()
-        if self.turns:
-            d |= {"rotation_deg": 90 * self.turns, "stored_width": self.stored_size[0],
-                  "stored_height": self.stored_size[1]}
-        return d
 
     def _read(self) -> Iterator[Frame]:
         av = self._av
@@ -229,12 +231,10 @@ class VideoSource(FrameSource):
                         t0 = t
                     # libswscale: grey at the processing size in one pass, from the YUV planes
                     image = frame.to_ndarray(
-                        format="gray", width=self._decode_size[0],
-                        height=self._decode_size[1], interpolation="AREA",
+                        format="gray", width=self.decode_size[0],
+                        height=self.decode_size[1], interpolation="AREA",
                     )
-                    if self.turns:
-                        image = np.rot90(image, self.turns)
-                    yield Frame(index, float(t - t0), np.ascontiguousarray(image))
+                    yield Frame(index, float(t - t0), self.upright(image))
                     index += 1
             except av.error.FFmpegError as exc:
                 if index == 0:
@@ -245,9 +245,11 @@ class VideoSource(FrameSource):
                 self.truncated = True  # the data ends before the frames the index announces
 
 
-def _first_frame_rotation(av: Any, container: Any, stream: Any) -> float:
-    """The display rotation (deg, counter-clockwise) of the first frame that decodes; 0 when
-    none does here (the frames' own reading then says why)."""
+def first_frame_rotation(container: Any, stream: Any) -> float:
+    """The display rotation (deg, counter-clockwise) of the first frame of `stream` that
+    decodes; 0 when none does here (the frames' own reading then says why)."""
+    import av
+
     try:
         for frame in container.decode(stream):
             return float(frame.rotation)

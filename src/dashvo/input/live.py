@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from dashvo.errors import InputError
-from dashvo.input.frames import Frame, FrameSource, cpu_cores
+from dashvo.input.frames import Frame, FrameSource, cpu_cores, first_frame_rotation, quarter_turns
 from dashvo.input.prefetch import prefetch
 
 LIVE_SCHEMES = ("rtsp", "rtsps", "rtmp", "rtmps", "http", "https", "udp", "tcp", "srt", "rtp")
@@ -130,7 +130,7 @@ class LiveSource(FrameSource):
     kind = "live"
 
     def __init__(self, path: str, max_width: int, realtime: bool = False,
-                 kind: LiveKind | None = None):
+                 kind: LiveKind | None = None, autorotate: bool = True):
         import av
 
         self._av = av
@@ -163,7 +163,14 @@ class LiveSource(FrameSource):
         if not width or not height:
             self._container.close()
             raise InputError(f"{path}: the video stream has no frame size")
-        super().__init__(Path(path), width, height, max_width, prefetch_frames=4)
+        turns = 0
+        if autorotate and self.live_kind is LiveKind.FILE:  # a stream is not read twice
+            try:
+                with av.open(path) as probe:
+                    turns = quarter_turns(first_frame_rotation(probe, probe.streams.video[0]))
+            except av.error.FFmpegError:
+                pass  # read as stored; the stream's own reading says what is wrong
+        super().__init__(Path(path), width, height, max_width, prefetch_frames=4, turns=turns)
 
     @property
     def fps(self) -> float | None:
@@ -207,10 +214,10 @@ class LiveSource(FrameSource):
                 if pace and due > now:
                     time.sleep(due - now)
                     now = due
-                image = frame.to_ndarray(format="gray", width=self.out_width,
-                                         height=self.out_height, interpolation="AREA")
+                image = frame.to_ndarray(format="gray", width=self.decode_size[0],
+                                         height=self.decode_size[1], interpolation="AREA")
                 self.received += 1
-                yield Frame(index, float(t - t0), np.ascontiguousarray(image)), now
+                yield Frame(index, float(t - t0), self.upright(image)), now
                 index += 1
         except av.error.FFmpegError as exc:
             if self.received == 0:

@@ -23,13 +23,13 @@ def open_source(path: str | Path, max_width: int = 800, fps: float | None = None
     for streaming; frames are read `prefetch_frames` ahead on a thread of their own (0: on the
     caller's thread). `realtime`: a live source drops the frames the pipeline has no time for
     (see `dashvo.input.live`). `autorotate`: a video file's frames are turned upright by its
-    display rotation (`VideoSource`)."""
+    display rotation (`VideoSource`; a capture device's or stream's are not)."""
     kind = live_kind(path)
     if kind is not None:
         return LiveSource(str(path), max_width, realtime, kind)
     p = Path(path)
     if realtime and p.is_file() and p.suffix.lower() not in IMAGE_SUFFIXES:
-        return LiveSource(str(p), max_width, realtime, LiveKind.FILE)
+        return LiveSource(str(p), max_width, realtime, LiveKind.FILE, autorotate)
     if not p.exists():
         raise InputError(f"{p} not found")
     if p.is_dir():
