@@ -191,3 +191,18 @@ def test_a_video_stored_sideways_runs_as_the_upright_one(data_dir, tmp_path):
                  "--config", str(cfg), "--fov", "82", "-q"]) == 0
     raw = json.loads((tmp_path / "raw" / "summary.json").read_text())["input"]
     assert (raw["width"], raw["height"]) == (370, 1226) and "rotation_deg" not in raw
+
+
+def test_a_camera_for_the_stored_frames_of_a_turned_video_is_refused_with_the_reason(
+        data_dir, tmp_path):
+    """A 640x480 camera for a video stored 640x480 but shown turned by 90 deg (480x640
+    upright): a clear error naming the rotation and the way out, no traceback."""
+    rng = np.random.default_rng(0)
+    write_grey_clip(tmp_path / "turned.mp4",
+                    [rng.integers(0, 256, (480, 640), dtype=np.uint8) for _ in range(3)], 90)
+    r = _cli("run", str(tmp_path / "turned.mp4"), "--camera",
+             str(data_dir / "calibration/opencv_chessboard/left_intrinsics.yml"),
+             "--out", str(tmp_path / "o"))
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert "stored 640x480 and shown turned by 90 deg" in r.stderr
+    assert "input.autorotate = false" in r.stderr

@@ -19,7 +19,7 @@ from threadpoolctl import threadpool_limits
 from dashvo.camera.io import read_camera
 from dashvo.camera.model import DEFAULT_HFOV_DEG, CameraModel
 from dashvo.config import Config, config_to_dict
-from dashvo.errors import TrackingError
+from dashvo.errors import CameraError, TrackingError
 from dashvo.input.frames import FrameSource, upright_axes
 from dashvo.input.sources import open_source
 from dashvo.motion.prior_motion import GyroPriorSession, ImuPriorReport
@@ -78,7 +78,16 @@ def resolve_camera(source: FrameSource, camera_file: str | os.PathLike | None,
     """The camera at the source's stored size: a file, the sequence's own, or a FOV guess."""
     if camera_file is not None:
         cam = read_camera(os.fspath(camera_file), (source.width, source.height))
-        cam.check_frame_size(source.width, source.height)
+        try:
+            cam.check_frame_size(source.width, source.height)
+        except CameraError as exc:
+            if source.turns % 2:  # a camera for the frames as stored: say why it does not fit
+                w, h = source.stored_size
+                raise CameraError(
+                    f"{exc}; the video's frames are stored {w}x{h} and shown turned by "
+                    f"{90 * source.turns} deg, and are turned upright to be processed: give a "
+                    "camera for the upright frames, or set input.autorotate = false") from exc
+            raise
         return cam
     if source.camera is not None and fov_deg is None:
         return source.camera
