@@ -252,7 +252,7 @@ def first_frame_rotation(container: Any, stream: Any) -> float:
 
     try:
         for frame in container.decode(stream):
-            return float(frame.rotation)
+            return float(getattr(frame, "rotation", 0.0))  # an older PyAV has none
     except (av.error.FFmpegError, ValueError):
         pass
     return 0.0
