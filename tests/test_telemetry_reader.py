@@ -148,6 +148,21 @@ def test_gps_fix_of_several_numbers_skips_its_payload():
     assert "GPSF must be one number, not 2" in tel.warnings[0]
 
 
+def test_gps5_of_too_few_values_is_no_gps_track():
+    """GPS5 samples are 5 numbers (lat, lon, alt, 2D and 3D speed); a GPS5 of 2 a sample (the
+    fuzzer's had none) is no track: a FormatError that says why, not an IndexError."""
+    from dashvo.telemetry.streams import Payload
+
+    buf = devc(strm(item("TSMP", "L", struct.pack(">L", 2)),
+                    item("SCAL", "l", struct.pack(">2l", 10000000, 10000000), 4, 2),
+                    item("GPS5", "l", struct.pack(">4l", 485000000, 85000000, 485000100,
+                                                  85000100), 8, 2)))
+    tel = assemble([Payload(buf, 0, len(buf), 0, 1)], keys="all")
+    assert tel.streams["GPS5"].values.shape == (2, 2)
+    with pytest.raises(FormatError, match="GPS5 has 2 values a sample, too few"):
+        track_from_telemetry(tel)
+
+
 def test_truncated_item_raises():
     buf = devc(accl_stream(np.ones((3, 3), int), 1, 3))
     with pytest.raises(FormatError, match="truncated"):

@@ -72,7 +72,7 @@ def track_from_telemetry(tel: Telemetry, min_fix: int = 3,
         tr = GpsTrack(t.copy(), v[:, 0].copy(), v[:, 1].copy(), v[:, 2].copy(),
                       v[:, 3].copy(), v[:, 4].copy(), utc, v[:, 8].copy(), v[:, 7].copy(),
                       "GPS9")
-    elif s5 is not None:
+    elif s5 is not None and s5[0].shape[1] >= 5:
         v, t = s5
         extra = tel.streams["GPS5"].extra
         utc, retimed = None, 0
@@ -92,7 +92,11 @@ def track_from_telemetry(tel: Telemetry, min_fix: int = 3,
         tr = GpsTrack(t.copy(), v[:, 1].copy(), v[:, 2].copy(), v[:, 3].copy(),
                       v[:, 6].copy(), None, None, v[:, 8].copy(), None, "GPRI")
     else:
-        raise FormatError(f"{tel.source or 'telemetry'} has no GPS stream (GPS5, GPS9 or GPRI)")
+        short = [f"{k} has {s[0].shape[1]}" for k, s in (("GPS9", s9), ("GPS5", s5), ("GPRI", gpri))
+                 if s is not None]
+        why = f" ({', '.join(short)} values a sample, too few)" if short else ""
+        raise FormatError(f"{tel.source or 'telemetry'} has no GPS stream (GPS5, GPS9 or "
+                          f"GPRI){why}")
     return filter_track(tr, min_fix, max_dop)
 
 
