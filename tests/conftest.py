@@ -24,6 +24,7 @@ import os
 import signal
 import sys
 import threading
+from fractions import Fraction
 from pathlib import Path
 
 import cv2
@@ -266,10 +267,11 @@ def ctrl_c_to_main_thread() -> None:
     signal.pthread_kill(threading.main_thread().ident, signal.SIGINT)
 
 
-def write_grey_clip(path: Path, frames: list[np.ndarray], rotation_deg: float | None = None
-                    ) -> None:
+def write_grey_clip(path: Path, frames: list[np.ndarray], rotation_deg: float | None = None,
+                    pixel_aspect: Fraction | None = None) -> None:
     """A lossless H.264 clip of grey `frames` (x264 at qp 0: the luma plane exactly), with a
-    display rotation (deg, counter-clockwise) in its container when given."""
+    display rotation (deg, counter-clockwise) in its container and a sample aspect ratio
+    (pixel width / height) in its stream when given."""
     import av
 
     with av.open(str(path), "w") as c:
@@ -279,6 +281,8 @@ def write_grey_clip(path: Path, frames: list[np.ndarray], rotation_deg: float | 
         s.options = {"qp": "0", "preset": "ultrafast"}
         if rotation_deg is not None:
             s.set_display_rotation(rotation_deg)
+        if pixel_aspect is not None:
+            s.codec_context.sample_aspect_ratio = pixel_aspect
         for f in frames:
             c.mux(s.encode(av.VideoFrame.from_ndarray(np.ascontiguousarray(f), format="gray")))
         c.mux(s.encode())

@@ -133,3 +133,27 @@ def test_upright_axes_move_points_as_np_rot90_moves_their_pixels(turns):
     pu, pv = f * Y[0] / Y[2] + (wu - 1) / 2, f * Y[1] / Y[2] + (hu - 1) / 2
     assert np.argwhere(up == 255).tolist() == [[int(round(pv)), int(round(pu))]]
     assert np.allclose(upright_axes(turns) @ upright_axes(4 - turns), np.eye(3))
+
+
+def test_video_frames_with_wide_pixels_are_scaled_to_square_ones(tmp_path):
+    """Anamorphic footage (pixels 4:3 as wide as high: 480x360 stored, 640x360 shown) comes
+    as shown, like the same scene stored with square pixels; `square_pixels = false` keeps
+    it as stored."""
+    from fractions import Fraction
+
+    rng = np.random.default_rng(2)
+    scene = [cv2.GaussianBlur(rng.integers(0, 256, (360, 640), dtype=np.uint8), (0, 0), 4)
+             for _ in range(3)]
+    write_grey_clip(tmp_path / "square.mp4", scene)
+    squeezed = [cv2.resize(f, (480, 360), interpolation=cv2.INTER_AREA) for f in scene]
+    write_grey_clip(tmp_path / "wide.mp4", squeezed, pixel_aspect=Fraction(4, 3))
+    ref = [f.image for f in open_source(tmp_path / "square.mp4", 800)]
+    src = open_source(tmp_path / "wide.mp4", 800)
+    assert (src.width, src.height) == (640, 360)
+    assert src.describe()["pixel_aspect"] == "4/3"
+    for a, b in zip(ref, (f.image for f in src)):
+        assert a.shape == b.shape == (360, 640)
+        d = np.abs(a.astype(int) - b.astype(int))  # resampled twice: 0.25 mean, 2 at most
+        assert d.mean() < 0.5 and d.max() <= 3
+    raw = open_source(tmp_path / "wide.mp4", 800, square_pixels=False)
+    assert next(iter(raw)).image.shape == (360, 480) and "pixel_aspect" not in raw.describe()

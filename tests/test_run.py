@@ -206,3 +206,21 @@ def test_a_camera_for_the_stored_frames_of_a_turned_video_is_refused_with_the_re
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert "stored 640x480 and shown turned by 90 deg" in r.stderr
     assert "input.autorotate = false" in r.stderr
+
+
+def test_a_camera_for_the_stored_pixels_of_anamorphic_footage_is_refused_with_the_reason(
+        data_dir, tmp_path):
+    """The 640x480 chessboard camera for footage stored 640x480 with pixels 4:3 as wide as
+    high (shown 854x480): a clear error naming the pixel shape and the way out."""
+    from fractions import Fraction
+
+    rng = np.random.default_rng(0)
+    write_grey_clip(tmp_path / "wide.mp4",
+                    [rng.integers(0, 256, (480, 640), dtype=np.uint8) for _ in range(3)],
+                    pixel_aspect=Fraction(4, 3))
+    r = _cli("run", str(tmp_path / "wide.mp4"), "--camera",
+             str(data_dir / "calibration/opencv_chessboard/left_intrinsics.yml"),
+             "--out", str(tmp_path / "o"))
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert "stored 640x480 with pixels 4/3 as wide as high" in r.stderr
+    assert "input.square_pixels = false" in r.stderr

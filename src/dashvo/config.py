@@ -38,6 +38,9 @@ class InputConfig:
     # turn a video's frames upright by the display rotation its container gives (a phone
     # held upright or upside down records sideways frames and a rotation to show them by)
     autorotate: bool = True
+    # scale a video's frames to square pixels by its sample aspect ratio, as players show
+    # them (anamorphic 1440x1080 is shown 1920x1080)
+    square_pixels: bool = True
 
 
 @dataclass

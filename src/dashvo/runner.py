@@ -81,12 +81,18 @@ def resolve_camera(source: FrameSource, camera_file: str | os.PathLike | None,
         try:
             cam.check_frame_size(source.width, source.height)
         except CameraError as exc:
+            w, h = source.stored_size
             if source.turns % 2:  # a camera for the frames as stored: say why it does not fit
-                w, h = source.stored_size
                 raise CameraError(
                     f"{exc}; the video's frames are stored {w}x{h} and shown turned by "
                     f"{90 * source.turns} deg, and are turned upright to be processed: give a "
                     "camera for the upright frames, or set input.autorotate = false") from exc
+            if source.display.pixel_aspect != 1:
+                raise CameraError(
+                    f"{exc}; the video's frames are stored {w}x{h} with pixels "
+                    f"{source.display.pixel_aspect} as wide as high, and are processed with "
+                    f"square pixels, {source.width}x{source.height}: give a camera for those, "
+                    "or set input.square_pixels = false") from exc
             raise
         return cam
     if source.camera is not None and fov_deg is None:
@@ -153,7 +159,8 @@ def run_pipeline(input_path: str | os.PathLike, config: Config,
     With `rotation_prior` (the input's gyro) each motion window uses its rotation
     (`config.imu`, dashvo.motion.prior_motion)."""
     source = open_source(os.fspath(input_path), config.input.process_width, fps,
-                         realtime=config.input.realtime, autorotate=config.input.autorotate)
+                         realtime=config.input.realtime, autorotate=config.input.autorotate,
+                         square_pixels=config.input.square_pixels)
     camera = resolve_camera(source, camera_file, fov_deg)
     cam = camera.scaled(source.out_width, source.out_height)
     stage = speed_factory(cam) if speed_factory else None

@@ -12,6 +12,7 @@ import os
 import re
 from collections.abc import Iterator
 from dataclasses import dataclass
+from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
@@ -49,6 +50,33 @@ class Frame:
     image: np.ndarray
 
 
+@dataclass(frozen=True)
+class Display:
+    """How a player shows a video's stored frames: turned by `turns` quarter turns
+    (counter-clockwise, the container's display matrix: a phone held upright or upside down
+    records its frames turned) with pixels `pixel_aspect` times as wide as they are high (the
+    stream's sample aspect ratio: anamorphic 1440x1080 is shown 1920x1080)."""
+
+    turns: int = 0
+    pixel_aspect: Fraction = Fraction(1)
+
+
+def stream_display(stream: Any, rotation_of: Any = None, square_pixels: bool = True
+                   ) -> Display:
+    """The `Display` of a PyAV video `stream`: its rotation read from the first frame of the
+    container `rotation_of` (None: not read, the frames are not turned) and, with
+    `square_pixels`, its sample aspect ratio."""
+    turns = 0
+    if rotation_of is not None:
+        turns = quarter_turns(first_frame_rotation(rotation_of, rotation_of.streams.video[0]))
+    sar = (stream.sample_aspect_ratio or stream.codec_context.sample_aspect_ratio
+           if square_pixels else None)
+    aspect = Fraction(sar) if sar and sar > 0 else Fraction(1)
+    if not Fraction(1, 8) <= aspect <= 8:  # not a pixel shape: a broken header
+        aspect = Fraction(1)
+    return Display(turns, aspect)
+
+
 def quarter_turns(rotation_deg: float) -> int:
     """Quarter turns (0-3, counter-clockwise as shown) nearest a display rotation in degrees,
     counter-clockwise (PyAV's `VideoFrame.rotation`, libavutil's display matrix: a phone held
@@ -78,13 +106,16 @@ class FrameSource:
     kind = "frames"
 
     def __init__(self, path: Path, width: int, height: int, max_width: int,
-                 prefetch_frames: int = PREFETCH_FRAMES, turns: int = 0):
+                 prefetch_frames: int = PREFETCH_FRAMES, display: Display = Display()):
         self.path = path
         self.prefetch_frames = prefetch_frames
-        # `turns` quarter turns (counter-clockwise) bring the stored (width, height) upright;
-        # width and height are the upright frame's, what a camera file refers to
-        self.turns = turns % 4
+        # frames of the stored (width, height) are shown as `display` says: width and height
+        # are the frame as shown (upright, square pixels), what a camera file refers to
+        self.display = display
+        self.turns = display.turns % 4
         self.stored_size = (width, height)
+        if display.pixel_aspect != 1:
+            width = max(2, int(round(width * display.pixel_aspect / 2)) * 2)
         if self.turns % 2:
             width, height = height, width
         self.width, self.height = width, height
@@ -145,9 +176,12 @@ class FrameSource:
             "fps": self.fps,
             "frame_count": self.frame_count,
         }
+        if self.turns or self.display.pixel_aspect != 1:
+            d |= {"stored_width": self.stored_size[0], "stored_height": self.stored_size[1]}
         if self.turns:
-            d |= {"rotation_deg": 90 * self.turns, "stored_width": self.stored_size[0],
-                  "stored_height": self.stored_size[1]}
+            d["rotation_deg"] = 90 * self.turns
+        if self.display.pixel_aspect != 1:
+            d["pixel_aspect"] = str(self.display.pixel_aspect)
         if self.truncated:
             d |= {"truncated": True, "decoded_frames": self.decoded,
                   "announced_duration_s": self.duration_s}
@@ -155,16 +189,17 @@ class FrameSource:
 
 
 class VideoSource(FrameSource):
-    """A video file decoded by PyAV; times are the container's presentation times. With
-    `autorotate` (as players and ffmpeg do) the frames are turned upright by the rotation
-    the container's display matrix gives, to the nearest quarter turn (its flips are not
-    applied): `width` and `height` are then the upright frame's, the size a camera file made
-    from the same video refers to."""
+    """A video file decoded by PyAV; times are the container's presentation times. As a
+    player shows them: with `autorotate` the frames are turned upright by the rotation the
+    container's display matrix gives, to the nearest quarter turn (its flips are not
+    applied), and with `square_pixels` scaled to square pixels by the stream's sample aspect
+    ratio; `width` and `height` are then the frame as shown, the size a camera file made from
+    the same video refers to."""
 
     kind = "video"
 
     def __init__(self, path: Path, max_width: int, prefetch_frames: int = PREFETCH_FRAMES,
-                 codec_threads: int = 0, autorotate: bool = True):
+                 codec_threads: int = 0, autorotate: bool = True, square_pixels: bool = True):
         import av
 
         self._av = av
@@ -187,11 +222,11 @@ class VideoSource(FrameSource):
                 self._duration = container.duration / 1e6  # av.time_base: microseconds
             if not self._frames and self._duration and self._fps:
                 self._frames = int(round(self._duration * self._fps))
-            rotation = first_frame_rotation(container, stream) if autorotate else 0.0
+            display = stream_display(stream, container if autorotate else None,
+                                     square_pixels)
         if not width or not height:
             raise InputError(f"{path}: the video stream has no frame size")
-        super().__init__(path, width, height, max_width, prefetch_frames,
-                         quarter_turns(rotation))
+        super().__init__(path, width, height, max_width, prefetch_frames, display)
         # libav's own decoding threads (frame and slice threading): one per core. FFmpeg's
         # default, one more, held 38 MB more decoding 4K HEVC here and was no faster with the
         # pipeline busy on the same cores (bench/decode.py, bench/throughput.py).

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from dashvo.errors import InputError
-from dashvo.input.frames import Frame, FrameSource, cpu_cores, first_frame_rotation, quarter_turns
+from dashvo.input.frames import Frame, FrameSource, cpu_cores, stream_display
 from dashvo.input.prefetch import prefetch
 
 LIVE_SCHEMES = ("rtsp", "rtsps", "rtmp", "rtmps", "http", "https", "udp", "tcp", "srt", "rtp")
@@ -130,7 +130,8 @@ class LiveSource(FrameSource):
     kind = "live"
 
     def __init__(self, path: str, max_width: int, realtime: bool = False,
-                 kind: LiveKind | None = None, autorotate: bool = True):
+                 kind: LiveKind | None = None, autorotate: bool = True,
+                 square_pixels: bool = True):
         import av
 
         self._av = av
@@ -163,14 +164,15 @@ class LiveSource(FrameSource):
         if not width or not height:
             self._container.close()
             raise InputError(f"{path}: the video stream has no frame size")
-        turns = 0
+        display = stream_display(stream, None, square_pixels)
         if autorotate and self.live_kind is LiveKind.FILE:  # a stream is not read twice
             try:
                 with av.open(path) as probe:
-                    turns = quarter_turns(first_frame_rotation(probe, probe.streams.video[0]))
+                    display = stream_display(stream, probe, square_pixels)
             except av.error.FFmpegError:
                 pass  # read as stored; the stream's own reading says what is wrong
-        super().__init__(Path(path), width, height, max_width, prefetch_frames=4, turns=turns)
+        super().__init__(Path(path), width, height, max_width, prefetch_frames=4,
+                         display=display)
 
     @property
     def fps(self) -> float | None:
