@@ -75,7 +75,8 @@ class PipelineResult:
 
 def resolve_camera(source: FrameSource, camera_file: str | os.PathLike | None,
                    fov_deg: float | None) -> CameraModel:
-    """The camera at the source's stored size: a file, the sequence's own, or a FOV guess."""
+    """The camera at the size of the source's frames as shown (upright, square pixels): a
+    file, the sequence's own, or a FOV guess."""
     if camera_file is not None:
         cam = read_camera(os.fspath(camera_file), (source.width, source.height))
         try:
