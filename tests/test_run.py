@@ -166,7 +166,7 @@ def test_a_plain_run_does_not_load_scipy(data_dir):
     assert done.stdout.strip().splitlines()[-1] == "[]"
 
 
-def test_a_video_stored_sideways_runs_as_the_upright_one(data_dir, tmp_path):
+def test_a_video_stored_sideways_runs_as_the_upright_one(data_dir, tmp_path, capsys):
     """snippet_a's first 24 frames in two lossless clips: upright, and stored turned a quarter
     turn clockwise with a display rotation of 90 deg (what a phone held the other way
     writes). Turned upright on reading, the second gives the same trajectory, bit for bit,
@@ -180,7 +180,8 @@ def test_a_video_stored_sideways_runs_as_the_upright_one(data_dir, tmp_path):
     cfg.write_text("[input]\nprocess_width = 1300\n")
     for name in ("up", "turned"):
         assert main(["run", str(tmp_path / f"{name}.mp4"), "--out", str(tmp_path / name),
-                     "--config", str(cfg), "--fov", "82", "-q"]) == 0
+                     "--config", str(cfg), "--fov", "82"]) == 0
+    assert "frames stored 370x1226 turned by 90 deg to 1226x370" in capsys.readouterr().out
     up = (tmp_path / "up" / "trajectory.tum").read_text()
     assert (tmp_path / "turned" / "trajectory.tum").read_text() == up
     summary = json.loads((tmp_path / "turned" / "summary.json").read_text())

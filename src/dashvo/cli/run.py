@@ -11,6 +11,7 @@ from dashvo.cli.run_options import add_run_options
 from dashvo.cli.run_view import add_view_arguments
 
 if TYPE_CHECKING:
+    from dashvo.input.frames import FrameSource
     from dashvo.results import RunResult
 
 
@@ -69,11 +70,29 @@ def _f(v, nd: int = 3) -> str:
     return "n/a" if v is None or v != v else f"{v:.{nd}f}"
 
 
+def _as_shown(source: FrameSource) -> str:
+    """How the frames were changed to be processed as shown ('' for none): turned upright,
+    pixels made square."""
+    parts = []
+    if source.turns:
+        parts.append(f"turned by {90 * source.turns} deg")
+    if source.display.pixel_aspect != 1:
+        parts.append(f"scaled to square pixels (they are {source.display.pixel_aspect} as wide "
+                     "as high)")
+    if not parts:
+        return ""
+    w, h = source.stored_size
+    return f"stored {w}x{h} " + " and ".join(parts) + f" to {source.width}x{source.height}"
+
+
 def _report(result: RunResult, out: Path) -> None:
     s = result.pipeline
     gaps = f", {len(s.gaps)} tracking gap(s)" if s.gaps else ""
     print(f"{Path(s.source.path).name}: {len(s.records)} frames at {s.processing_fps:.1f} fps"
           f"{gaps}")
+    shown = _as_shown(s.source)
+    if shown:
+        print(f"frames {shown}, as the video says they are shown")
     print(f"path length {s.path_length:.2f} {s.unit}; motion estimates {s.motion_counts}")
     print(f"camera: {s.camera.source}")
     if result.speed is not None:
