@@ -4,6 +4,7 @@ import json
 import shutil
 import subprocess
 import sys
+from fractions import Fraction
 
 import cv2
 import numpy as np
@@ -194,34 +195,22 @@ def test_a_video_stored_sideways_runs_as_the_upright_one(data_dir, tmp_path, cap
     assert (raw["width"], raw["height"]) == (370, 1226) and "rotation_deg" not in raw
 
 
-def test_a_camera_for_the_stored_frames_of_a_turned_video_is_refused_with_the_reason(
-        data_dir, tmp_path):
-    """A 640x480 camera for a video stored 640x480 but shown turned by 90 deg (480x640
-    upright): a clear error naming the rotation and the way out, no traceback."""
+@pytest.mark.parametrize("rotation, pixel_aspect, reason, way_out", [
+    (90, None, "stored 640x480 and shown turned by 90 deg", "input.autorotate = false"),
+    (None, Fraction(4, 3), "stored 640x480 with pixels 4/3 as wide as high",
+     "input.square_pixels = false"),
+], ids=["turned", "anamorphic"])
+def test_a_camera_for_the_stored_frames_is_refused_with_the_reason(
+        data_dir, tmp_path, rotation, pixel_aspect, reason, way_out):
+    """The 640x480 chessboard camera for a video stored 640x480 but shown otherwise: turned
+    by 90 deg (480x640 upright), or with pixels 4:3 as wide as high (854x480): a clear error
+    naming how it is shown and the way out, no traceback."""
     rng = np.random.default_rng(0)
-    write_grey_clip(tmp_path / "turned.mp4",
-                    [rng.integers(0, 256, (480, 640), dtype=np.uint8) for _ in range(3)], 90)
-    r = _cli("run", str(tmp_path / "turned.mp4"), "--camera",
-             str(data_dir / "calibration/opencv_chessboard/left_intrinsics.yml"),
-             "--out", str(tmp_path / "o"))
-    assert r.returncode == 2 and "Traceback" not in r.stderr
-    assert "stored 640x480 and shown turned by 90 deg" in r.stderr
-    assert "input.autorotate = false" in r.stderr
-
-
-def test_a_camera_for_the_stored_pixels_of_anamorphic_footage_is_refused_with_the_reason(
-        data_dir, tmp_path):
-    """The 640x480 chessboard camera for footage stored 640x480 with pixels 4:3 as wide as
-    high (shown 854x480): a clear error naming the pixel shape and the way out."""
-    from fractions import Fraction
-
-    rng = np.random.default_rng(0)
-    write_grey_clip(tmp_path / "wide.mp4",
+    write_grey_clip(tmp_path / "clip.mp4",
                     [rng.integers(0, 256, (480, 640), dtype=np.uint8) for _ in range(3)],
-                    pixel_aspect=Fraction(4, 3))
-    r = _cli("run", str(tmp_path / "wide.mp4"), "--camera",
+                    rotation, pixel_aspect)
+    r = _cli("run", str(tmp_path / "clip.mp4"), "--camera",
              str(data_dir / "calibration/opencv_chessboard/left_intrinsics.yml"),
              "--out", str(tmp_path / "o"))
     assert r.returncode == 2 and "Traceback" not in r.stderr
-    assert "stored 640x480 with pixels 4/3 as wide as high" in r.stderr
-    assert "input.square_pixels = false" in r.stderr
+    assert reason in r.stderr and way_out in r.stderr

@@ -57,7 +57,7 @@ class Display:
     records its frames turned) with pixels `pixel_aspect` times as wide as they are high (the
     stream's sample aspect ratio: anamorphic 1440x1080 is shown 1920x1080)."""
 
-    turns: int = 0
+    turns: int = 0  # 0-3
     pixel_aspect: Fraction = Fraction(1)
 
 
@@ -112,7 +112,6 @@ class FrameSource:
         # frames of the stored (width, height) are shown as `display` says: width and height
         # are the frame as shown (upright, square pixels), what a camera file refers to
         self.display = display
-        self.turns = display.turns % 4
         self.stored_size = (width, height)
         if display.pixel_aspect != 1:
             width = max(2, int(round(width * display.pixel_aspect / 2)) * 2)
@@ -145,6 +144,11 @@ class FrameSource:
 
     def _read(self) -> Iterator[Frame]:  # pragma: no cover - abstract
         raise NotImplementedError
+
+    @property
+    def turns(self) -> int:
+        """Quarter turns (0-3, counter-clockwise) that bring the stored frames upright."""
+        return self.display.turns
 
     def upright(self, image: np.ndarray) -> np.ndarray:
         """A decoded (H, W) frame as stored, turned upright and contiguous."""
