@@ -3,7 +3,7 @@
     DASHVO_DATA=../shared/data python bench/accuracy.py
         [--drives snippet_a seq00_200 raw_0005 gopro dashcam] [--seeds 0 1 2] [--no-peer]
         [--dashvo-arg=--config=x.toml ...] [--json FILE] [--jobs N] [--work DIR]
-        [--every K]
+        [--every K | --shown-at FPS]
 
 dashvo runs through its command line (`python -m dashvo.cli.main run INPUT --out TMP --quiet
 ...`) in a subprocess, so the bench measures what a user gets whatever the pipeline's
@@ -34,6 +34,10 @@ The figures move with the seed as much as with many a change of method: compare 
 `--every K` runs the KITTI drives (and the peer) on every K-th frame, with the drives' real
 times: K times the distance a frame, as a car K times faster at the same frame rate or a
 camera at a K-th of it (the shared drives move 0.4-1.2 m a frame; a highway at 10 Hz 2.5-3).
+`--shown-at FPS` runs the KITTI drives converted to FPS frames/s by showing frames again, as
+a frame-rate converter does (10 Hz shown at 12.5, 15 or 30: each slot shows the frame nearest
+its time), against their poses repeated the same way; the speed reference is the unconverted
+poses' own (or raw_0005's OXTS speed).
 `--dashvo-arg` values are split like a shell line and appended to every dashvo
 run (they come last, so they win). A run that fails prints one line and leaves FAIL in its
 cells; the bench goes on.
@@ -54,7 +58,7 @@ import tempfile
 import time
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -182,7 +186,8 @@ def speed_metrics(samples: Sequence, ref_times: np.ndarray, ref_speeds: np.ndarr
 @dataclass(frozen=True)
 class Drive:
     """A drive of the shared data: `name` for --drives, `path` under DASHVO_DATA, `kind`
-    kitti | gopro | dashcam, `speed_ref` poses | oxts (KITTI speed reference)."""
+    kitti | gopro | dashcam, `speed_ref` poses | oxts | csv (KITTI speed reference: its
+    poses, the OXTS's speed.csv, or a speed.csv made by the bench)."""
 
     name: str
     path: str
@@ -383,6 +388,58 @@ def subsample_kitti(src: Path, dst: Path, every: int) -> None:
             shutil.copy(f, dst / f.name)
 
 
+def shown_at_kitti(src: Path, dst: Path, fps: float) -> None:
+    """`src` as footage converted to `fps` frames/s by showing frames again (what a frame-rate
+    converter does: each slot, 1/fps s apart from the first frame's time, shows the frame
+    nearest its time): `dst` holds image_0/ (symlinks, one per slot), times.txt (the slots'
+    times), poses.txt (the pose of the frame each slot shows), the calibration files, and a
+    speed.csv: raw_0005's own (OXTS), or the speed of `src`'s poses at their own times, so
+    the speed reference does not see the repeats."""
+    from dashvo.speed.reference import reference_speed_from_poses
+
+    files = sorted((src / "image_0").glob("*.png"))
+    lines = (src / "poses.txt").read_text(encoding="utf-8").splitlines()
+    times_file = src / "times.txt"
+    times = (np.loadtxt(times_file, ndmin=1) if times_file.exists()
+             else np.arange(len(files)) / 10.0)
+    slots = np.arange(times[0], times[-1] + 0.5 / fps, 1.0 / fps)
+    shown = np.clip(np.searchsorted(times, slots), 1, len(times) - 1)
+    shown -= (slots - times[shown - 1]) < (times[shown] - slots)  # the nearer of the two
+    (dst / "image_0").mkdir(parents=True)
+    for new, old in enumerate(shown):
+        (dst / "image_0" / f"{new:06d}.png").symlink_to(files[old].resolve())
+    (dst / "poses.txt").write_text("".join(lines[k] + "\n" for k in shown), encoding="utf-8")
+    (dst / "times.txt").write_text("".join(f"{t:.6e}\n" for t in slots), encoding="utf-8")
+    for f in src.iterdir():
+        if f.is_file() and (f.name.startswith("calib") or f.name == "speed.csv"):
+            shutil.copy(f, dst / f.name)
+    if not (src / "speed.csv").exists():
+        poses = np.loadtxt(src / "poses.txt", ndmin=2).reshape(-1, 3, 4)
+        rt, rv = reference_speed_from_poses(times, poses)
+        (dst / "speed.csv").write_text(
+            "time_s,speed_mps\n" + "".join(f"{t - times[0]:.6f},{v:.4f}\n"
+                                            for t, v in zip(rt, rv)), encoding="utf-8")
+
+
+def prepare_drives(data: Path, work: Path, drives: list[Drive], every: int,
+                   shown_at: float | None) -> tuple[Path, list[Drive]]:
+    """The data folder the runs read and their drives: the shared data as it is, or its
+    KITTI drives on every `every`-th frame or shown at `shown_at` frames/s, made in `work`
+    (their speed reference then is the unconverted poses' own, from a speed.csv)."""
+    if every > 1:
+        run_data = work / f"every{every}"
+        for d in drives:
+            subsample_kitti(data / d.path, run_data / d.path, every)
+        return run_data, drives
+    if shown_at is not None:
+        run_data = work / f"shown_at{shown_at:g}"
+        for d in drives:
+            shown_at_kitti(data / d.path, run_data / d.path, shown_at)
+        return run_data, [replace(d, speed_ref="csv") if d.speed_ref == "poses" else d
+                          for d in drives]
+    return data, drives
+
+
 def _last_line(text: str) -> str:
     lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
     return lines[-1] if lines else "(no output)"
@@ -411,10 +468,12 @@ def _speed_reference(drive: Drive, data: Path, est: Trajectory,
     """(times, speeds, label) of a KITTI drive's reference speed on the run's clock."""
     from dashvo.speed.reference import reference_speed_from_poses
 
-    if drive.speed_ref == "oxts":
+    if drive.speed_ref in ("oxts", "csv"):
         a = np.loadtxt(data / drive.path / "speed.csv", delimiter=",", skiprows=1, ndmin=2)
         t0 = float(est.times[0]) if est.times is not None else 0.0
-        return a[:, 0] + t0, a[:, 1], "OXTS ground speed (speed.csv)"
+        label = ("OXTS ground speed (speed.csv)" if drive.speed_ref == "oxts"
+                 else "the unconverted poses' speed (speed.csv)")
+        return a[:, 0] + t0, a[:, 1], label
     times = est.times[: len(gt)] if est.times is not None else np.arange(len(gt)) / 10.0
     rt, rv = reference_speed_from_poses(times, gt.poses[: len(times)])
     return rt, rv, "poses.txt (reference_speed_from_poses)"
@@ -712,6 +771,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="keep the run folders in DIR (default: a temporary folder, deleted)")
     ap.add_argument("--every", type=int, default=1, metavar="K",
                     help="KITTI drives only: every K-th frame (K times the motion a frame)")
+    ap.add_argument("--shown-at", type=float, metavar="FPS",
+                    help="KITTI drives only: converted to FPS frames/s by showing frames "
+                         "again (a frame-rate converter's repeats)")
     ap.add_argument("--timeout", type=float, default=RUN_TIMEOUT_S,
                     help=f"seconds per run (default {RUN_TIMEOUT_S:g})")
     args = ap.parse_args(argv)
@@ -726,6 +788,11 @@ def main(argv: list[str] | None = None) -> int:
         print("--every takes a whole number >= 1 and the KITTI drives only (--drives "
               "snippet_a seq00_200 raw_0005)", file=sys.stderr)
         return 2
+    if args.shown_at is not None and (args.every > 1 or not args.shown_at > 0
+                                      or any(d.kind != "kitti" for d in drives)):
+        print("--shown-at takes frames/s > 0 and the KITTI drives only (--drives snippet_a "
+              "seq00_200 raw_0005), without --every", file=sys.stderr)
+        return 2
     seeds: list[int | None] = list(args.seeds) if args.seeds else [None]
     if args.seeds and user_config:  # fail now, not in every run
         from dashvo.config import load_config
@@ -735,11 +802,7 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="dashvo-accuracy-") as tmp:
         work = Path(args.work).resolve() if args.work else Path(tmp)
         work.mkdir(parents=True, exist_ok=True)
-        run_data = data
-        if args.every > 1:
-            run_data = work / f"every{args.every}"
-            for d in drives:
-                subsample_kitti(data / d.path, run_data / d.path, args.every)
+        run_data, drives = prepare_drives(data, work, drives, args.every, args.shown_at)
         s = Settings(run_data, work, extra, user_config, preset, args.timeout)
         tasks = make_tasks(drives, seeds, not args.no_peer)
         with ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
@@ -751,6 +814,8 @@ def main(argv: list[str] | None = None) -> int:
                  else " ".join(str(x) for x in seeds))
     print(f"dashvo accuracy bench: {dashvo_revision()}")
     every = f" (every {args.every}-th frame)" if args.every > 1 else ""
+    if args.shown_at is not None:
+        every = f" (shown at {args.shown_at:g} frames/s, frames repeated)"
     print(f"data {data}{every}; seeds: {seed_text}; extra dashvo args: "
           f"{' '.join(args.dashvo_arg) or 'none'}; jobs {args.jobs}")
     print("peer: bench/peer.py, mono-vo's method (FAST 20 + NMS, LK 21x21 maxLevel 3, "
@@ -781,6 +846,7 @@ def main(argv: list[str] | None = None) -> int:
             "dashvo": dashvo_revision(),
             "data": str(data),
             "every": args.every,
+            "shown_at": args.shown_at,
             "seeds": args.seeds,
             "extra_dashvo_args": args.dashvo_arg,
             "constants": {"kitti_height_m": KITTI_HEIGHT_M, "dashcam_height_m": DASHCAM_HEIGHT_M,
