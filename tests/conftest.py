@@ -268,17 +268,19 @@ def ctrl_c_to_main_thread() -> None:
 
 
 def write_grey_clip(path: Path, frames: list[np.ndarray], rotation_deg: float | None = None,
-                    pixel_aspect: Fraction | None = None) -> None:
-    """A lossless H.264 clip of grey `frames` (x264 at qp 0: the luma plane exactly), with a
+                    pixel_aspect: Fraction | None = None, rate: Fraction | int = 10,
+                    options: dict[str, str] | None = None) -> None:
+    """A lossless H.264 clip of grey `frames` at `rate` frames/s (x264 at qp 0: the luma
+    plane exactly; `options` replace that, e.g. {"crf": "35"} for a lossy one), with a
     display rotation (deg, counter-clockwise) in its container and a sample aspect ratio
     (pixel width / height) in its stream when given."""
     import av
 
     with av.open(str(path), "w") as c:
-        s = c.add_stream("libx264", rate=10)
+        s = c.add_stream("libx264", rate=rate)
         s.height, s.width = frames[0].shape
         s.pix_fmt = "yuv420p"
-        s.options = {"qp": "0", "preset": "ultrafast"}
+        s.options = options or {"qp": "0", "preset": "ultrafast"}
         if rotation_deg is not None:
             s.set_display_rotation(rotation_deg)
         if pixel_aspect is not None:

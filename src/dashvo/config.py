@@ -41,6 +41,9 @@ class InputConfig:
     # scale a video's frames to square pixels by its sample aspect ratio, as players show
     # them (anamorphic 1440x1080 is shown 1920x1080)
     square_pixels: bool = True
+    # a frame that repeats the one before (footage converted to a higher frame rate, a
+    # dropped frame filled in) is not tracked: it holds its twin's pose (input/repeats.py)
+    skip_repeats: bool = True
 
 
 @dataclass

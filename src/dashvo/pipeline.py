@@ -11,11 +11,12 @@ Scale comes from one of two stages: a per-frame speed source (the paper's KCF sp
 
 from __future__ import annotations
 
+import math
 import time
 from collections import deque
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import partial
 from typing import TYPE_CHECKING, Any, Protocol
 
@@ -25,6 +26,7 @@ from dashvo.camera.model import CameraModel
 from dashvo.config import Config
 from dashvo.features.track import FeatureTracker, TrackStats
 from dashvo.input.frames import Frame
+from dashvo.input.repeats import RepeatFilter
 from dashvo.interrupts import wait_holding_ctrl_c
 from dashvo.motion.essential import MotionContext, MotionEstimate, MotionStatus
 from dashvo.motion.prior_motion import GyroPriorSession, estimate_with_prior, turned_while_lost
@@ -36,6 +38,7 @@ CONTEXT_WINDOWS = 7
 
 if TYPE_CHECKING:
     from dashvo.speed.road_scale import RoadPlaneScale
+    from dashvo.speed.sample import SpeedSample
     from dashvo.speed.stage import FrameSpeedSource
     from dashvo.speed.window import RoadCorrespondences, WindowPrior, WindowScale
 
@@ -94,6 +97,7 @@ class FrameResult:
     time: float
     pose: np.ndarray
     stats: TrackStats
+    repeat: bool = False  # the frame repeats the one before: not tracked (input/repeats.py)
 
 
 @dataclass
@@ -140,7 +144,8 @@ class VisualOdometry:
             raise ValueError("give a per-frame speed source or a window scale, not both")
         self.camera = camera
         self.cfg = config
-        self.interval = config.motion_interval(fps)
+        self.interval = self._shown_interval = config.motion_interval(fps)
+        self._interval_rate: float | None = None  # the frame rate `interval` is set for
         self.speed = speed
         self.scale = scale
         self.imu = imu  # the gyro prior of `--imu auto`, None without
@@ -175,9 +180,32 @@ class VisualOdometry:
                                 else None)
         self._window_start: float | None = None  # time of the current window's first frame
         self._window_records: list[PoseRecord] = []
+        self._repeats = RepeatFilter() if config.input.skip_repeats else None
+        self.repeated: list[tuple[int, float]] = []  # (index, time) of the frames skipped
+        self._last_stats: TrackStats | None = None
+        self._tracked = 0  # frames tracked: the trackers' clock (repeats do not count)
 
     def process(self, frame: Frame) -> FrameResult:
-        """Run all stages on the next frame (frames must come in order)."""
+        """Run all stages on the next frame (frames must come in order). A frame that
+        repeats the one before is not tracked: it gets the pose of the frame it repeats.
+        Where repeats come at a regular period (a frame-rate conversion) the frames kept
+        are timed as taken, not as shown (input/repeats.py)."""
+        if self._repeats is not None:
+            kept = self._repeats(frame)
+            if kept is None:
+                assert self._last_stats is not None  # the first frame repeats nothing
+                self.repeated.append((frame.index, frame.time))
+                return FrameResult(frame.index, frame.time, self.integrator.pose.copy(),
+                                   self._last_stats, repeat=True)
+            frame = kept
+            rate = self._repeats.clock.rate
+            if rate is not None and self._interval_rate is None:
+                # a frame-rate conversion: windows of the frames as taken, as if recorded so
+                self._interval_rate = rate
+                self.interval = self.cfg.motion_interval(rate)
+            elif rate is None:
+                self._interval_rate = None
+                self.interval = self._shown_interval
         measure: Callable[[], tuple[float, float]] | None = None
         if self.speed is not None:
             measure = partial(_timed_speed, self.speed, frame)
@@ -186,7 +214,9 @@ class VisualOdometry:
         speed_job = (self._speed_executor.submit(measure)
                      if self._speed_executor is not None and measure is not None else None)
         t0 = time.perf_counter()
-        stats = self.tracker.process(frame.image, frame.index)
+        stats = self.tracker.process(frame.image, self._tracked)
+        self._tracked += 1
+        self._last_stats = stats
         t1 = time.perf_counter()
         self.times.detect += stats.detect_seconds
         self.times.track += t1 - t0 - stats.detect_seconds
@@ -215,6 +245,12 @@ class VisualOdometry:
             self._keyframe(rec)
         self.times.frames += 1
         return FrameResult(frame.index, frame.time, self.integrator.pose.copy(), stats)
+
+    @property
+    def taken_rate(self) -> float | None:
+        """Frames/s the frames kept were taken at, where the repeats showed a frame-rate
+        conversion (None otherwise, or without `input.skip_repeats`)."""
+        return self._repeats.clock.rate if self._repeats is not None else None
 
     def _keyframe(self, rec: PoseRecord) -> None:
         """Close a window: estimate its motion (on the worker thread when threaded)."""
@@ -380,4 +416,41 @@ class VisualOdometry:
             # no length in any window: nothing to scale by, integrate at unit speed
             records = self.integrator.reintegrate(
                 speeds if np.isfinite(speeds).all() else np.ones(len(records)))
+        if self.repeated:
+            records, self.speed_samples = _with_repeats(records, self.speed_samples,
+                                                        self.repeated)
         return records
+
+
+def _with_repeats(records: list[PoseRecord], samples: list[SpeedSample] | None,
+                  repeated: list[tuple[int, float]]
+                  ) -> tuple[list[PoseRecord], list[SpeedSample] | None]:
+    """The records (and per-frame speed samples, when there is one a record) with a record
+    for each repeated frame (index, time shown) after the frame it repeats: that frame's
+    pose and speed, state "repeat", at its own index and time. The frames kept may be timed
+    as taken (a conversion): a repeat shown outside the span between its twin and the next
+    frame kept is placed evenly within it, so that times keep increasing."""
+    per_frame = samples is not None and len(samples) == len(records)
+    out: list[PoseRecord] = []
+    out_samples: list[SpeedSample] = []
+    k = 0
+    for i, rec in enumerate(records):
+        out.append(rec)
+        if per_frame:
+            out_samples.append(samples[i])  # type: ignore[index]
+        nxt = records[i + 1] if i + 1 < len(records) else None
+        mine = []
+        while k < len(repeated) and (nxt is None or repeated[k][0] < nxt.frame):
+            mine.append(repeated[k])
+            k += 1
+        end = nxt.time if nxt is not None else math.inf
+        if any(not rec.time < t < end for _, t in mine) and math.isfinite(end):
+            step = (end - rec.time) / (len(mine) + 1)
+            mine = [(index, rec.time + (j + 1) * step) for j, (index, _) in enumerate(mine)]
+        for index, t in mine:
+            t = max(t, math.nextafter(rec.time, math.inf))
+            out.append(replace(rec, frame=index, time=t, pose=rec.pose.copy(),
+                               state=FrameState.REPEAT, inlier_ratio=None))
+            if per_frame:
+                out_samples.append(replace(samples[i], time=t))  # type: ignore[index]
+    return out, (out_samples if per_frame else samples)

@@ -54,6 +54,8 @@ class PipelineResult:
     unit: str = "unit-free"  # "m" when metric speedometry ran
     imu: ImuPriorReport | None = None  # the gyro prior (`--imu auto`) when there was one
     motion_continued: int = 0  # windows solved again from the last one's motion
+    repeated_frames: int = 0  # frames that repeat the one before: not tracked
+    taken_fps: float | None = None  # the frame rate they were taken at, for a conversion
 
     @property
     def positions(self) -> np.ndarray:
@@ -207,7 +209,7 @@ def run_pipeline(input_path: str | os.PathLike, config: Config,
     return PipelineResult(source, cam, config, records, vo.gaps, dict(vo.motion_counts),
                           stage_s, wall, vo.max_live, vo.interval, warnings, stage,
                           vo.speed_samples, vo.pitch_from_motion_deg, unit, report,
-                          vo.continued)
+                          vo.continued, len(vo.repeated), vo.taken_rate)
 
 
 def _warnings(source: FrameSource, camera: CameraModel, vo: VisualOdometry,
@@ -219,6 +221,8 @@ def _warnings(source: FrameSource, camera: CameraModel, vo: VisualOdometry,
                         "shape are approximate (give --camera)")
     if not vo.motion_counts.get("ok"):
         warnings.append("no motion could be estimated: the trajectory stays at the start")
+    if vo.repeated:
+        warnings.append(_repeats_note(vo))
     warnings.extend(getattr(source, "notes", []))  # a live stream: dropped, interrupted
     truncated = source.truncation_note()
     if truncated:
@@ -226,6 +230,20 @@ def _warnings(source: FrameSource, camera: CameraModel, vo: VisualOdometry,
     if stage is not None:
         warnings.extend(stage.warnings())
     return warnings
+
+
+def _repeats_note(vo: VisualOdometry) -> str:
+    """What the user should know of frames that repeat the frame before."""
+    k = len(vo.repeated)
+    n = k + vo.times.frames
+    note = (f"{k} of {n} frames ({100.0 * k / n:.0f} %) repeat the frame before (footage "
+            "converted to a higher frame rate, or dropped frames filled in): they are not "
+            "tracked, and each holds the pose of the frame it repeats")
+    rate = vo.taken_rate
+    if rate is not None:
+        note += (f"; they come at a regular period, so the frames kept are timed as taken, "
+                 f"{rate:.3g} frames/s")
+    return note
 
 
 def summary_dict(result: PipelineResult) -> dict:
@@ -248,6 +266,8 @@ def summary_dict(result: PipelineResult) -> dict:
         "motion_continued": result.motion_continued,
         "mean_inlier_ratio": round(float(np.mean(ratios)), 4) if ratios else None,
         "max_live_features": result.max_live,
+        "repeated_frames": result.repeated_frames,
+        "taken_fps": (round(result.taken_fps, 4) if result.taken_fps is not None else None),
         "tracking_gaps": [
             {"start_frame": g.start_frame, "end_frame": g.end_frame,
              "start_time": round(g.start_time, 3), "end_time": round(g.end_time, 3)}

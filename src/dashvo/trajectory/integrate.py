@@ -12,12 +12,14 @@ from dashvo.trajectory.poses import interpolate_pose, make_pose
 
 class FrameState(StrEnum):
     """A frame's state in trajectory.csv: moving, standing still, moving sideways (the
-    translation zeroed), or lost (no motion estimate: the pose holds)."""
+    translation zeroed), lost (no motion estimate: the pose holds), or a repeat of the frame
+    before (the same picture shown again: its pose)."""
 
     OK = "ok"
     STILL = "still"
     SIDEWAYS = "sideways"
     LOST = "lost"
+    REPEAT = "repeat"
 
 
 @dataclass
