@@ -191,21 +191,12 @@ class VisualOdometry:
         Where repeats come at a regular period (a frame-rate conversion) the frames kept
         are timed as taken, not as shown (input/repeats.py)."""
         if self._repeats is not None:
-            kept = self._repeats(frame)
+            kept = self._kept(frame)
             if kept is None:
                 assert self._last_stats is not None  # the first frame repeats nothing
-                self.repeated.append((frame.index, frame.time))
                 return FrameResult(frame.index, frame.time, self.integrator.pose.copy(),
                                    self._last_stats, repeat=True)
             frame = kept
-            rate = self._repeats.clock.rate
-            if rate is not None and self._interval_rate is None:
-                # a frame-rate conversion: windows of the frames as taken, as if recorded so
-                self._interval_rate = rate
-                self.interval = self.cfg.motion_interval(rate)
-            elif rate is None:
-                self._interval_rate = None
-                self.interval = self._shown_interval
         measure: Callable[[], tuple[float, float]] | None = None
         if self.speed is not None:
             measure = partial(_timed_speed, self.speed, frame)
@@ -245,6 +236,24 @@ class VisualOdometry:
             self._keyframe(rec)
         self.times.frames += 1
         return FrameResult(frame.index, frame.time, self.integrator.pose.copy(), stats)
+
+    def _kept(self, frame: Frame) -> Frame | None:
+        """None for a frame that repeats the last one tracked (noted in `repeated`), else
+        the frame to track, at the time it was taken; windows follow the frame rate taken
+        once a frame-rate conversion shows (as if the footage had been recorded at it)."""
+        assert self._repeats is not None
+        kept = self._repeats(frame)
+        if kept is None:
+            self.repeated.append((frame.index, frame.time))
+            return None
+        rate = self._repeats.clock.rate
+        if rate is not None and self._interval_rate is None:
+            self._interval_rate = rate
+            self.interval = self.cfg.motion_interval(rate)
+        elif rate is None:
+            self._interval_rate = None
+            self.interval = self._shown_interval
+        return kept
 
     @property
     def taken_rate(self) -> float | None:

@@ -6,7 +6,7 @@ the one before. A repeat is not a new view: the camera did not move between its 
 though its timestamp says time went on. Tracked as a frame, it tells every stage that the
 vehicle stopped for a frame: the road reads a length of zero there and a double one next,
 the speed filter takes the jumps for a poor measurement, and a run read KITTI's snippet_a
-+26 % long where it reads +1 % (every 4th frame repeated).
+shown at 12.5 frames/s +25.5 % long where it reads +1.0 % as recorded.
 
 A repeat is told from the footage itself, not from a threshold set for one clip: its
 difference from the last frame kept is the encoder's residual, a small share of the
@@ -37,8 +37,8 @@ from dashvo.input.frames import Frame
 # a repeat differs from the last frame kept by less than this share of the median
 # difference between the recent frames kept...
 RELATIVE = 0.3
-# ...and by less than this (grey levels, mean absolute difference): a still camera's
-# noise is never a repeat, whatever the clip's recent frames did
+# ...and by less than this (grey levels, mean absolute difference): after frames that
+# moved much, one that moved little is still a view
 ABSOLUTE = 1.0
 # before HISTORY_MIN differences are known, only a nearly exact copy is a repeat
 EXACT = 0.25
@@ -57,7 +57,6 @@ class RepeatDetector:
     def __init__(self) -> None:
         self._last: np.ndarray | None = None
         self._diffs: deque[float] = deque(maxlen=HISTORY)
-        self.repeats = 0
 
     def is_repeat(self, image: np.ndarray) -> bool:
         small = cv2.resize(image, None, fx=SCALE, fy=SCALE, interpolation=cv2.INTER_AREA)
@@ -72,7 +71,6 @@ class RepeatDetector:
             bound = EXACT
         if diff < bound and float(cv2.meanStdDev(small)[1][0, 0]) >= MIN_CONTRAST:
             self._last = last  # the repeat is compared no further: the view is `last`
-            self.repeats += 1
             return True
         self._diffs.append(diff)
         return False
