@@ -17,6 +17,7 @@ from dashvo.input.frames import Frame
 from dashvo.input.repeats import ConversionClock, RepeatDetector, RepeatFilter
 from dashvo.input.sources import open_source
 from dashvo.options import RunOptions
+from dashvo.runner import summary_dict
 from dashvo.trajectory.poses import path_length
 
 
@@ -180,6 +181,10 @@ def test_converted_footage_reads_the_drives_length(shown_at, skip):
         assert np.all(np.diff(r.times) > 0)
         assert r.pipeline.repeated_frames == 25
         assert r.pipeline.taken_fps == pytest.approx(10.0, rel=0.01)
+        summary = summary_dict(r.pipeline)
+        assert summary["repeated_frames"] == 25
+        assert summary["taken_fps"] == pytest.approx(10.0, rel=0.01)
+        assert any("25 of 76 frames" in w and "10 frames/s" in w for w in r.warnings)
     else:
         assert err < -10.0, err
         assert not repeats
