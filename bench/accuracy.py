@@ -367,25 +367,40 @@ def config_for_seed(seed: int | None, s: Settings, folder: Path) -> list[str]:
     return ["--config", str(path)]
 
 
+def _kitti_sequence(src: Path) -> tuple[list[Path], list[str], list[str]]:
+    """A KITTI-style sequence's images (in order), poses.txt lines and times.txt entries
+    (10 Hz from 0 when it has none), as text."""
+    files = sorted((src / "image_0").glob("*.png"))
+    poses = (src / "poses.txt").read_text(encoding="utf-8").splitlines()
+    times_file = src / "times.txt"
+    times = (times_file.read_text(encoding="utf-8").split() if times_file.exists()
+             else [f"{k / 10.0:.6e}" for k in range(len(files))])
+    return files, poses, times
+
+
+def _write_kitti_sequence(src: Path, dst: Path, frames: Sequence[int],
+                          times: Sequence[str]) -> None:
+    """`dst`: frame k of it shows `src`'s frame `frames[k]` (image_0/, symlinks; its pose in
+    poses.txt) at `times[k]` (times.txt); `src`'s calibration files and speed.csv copied."""
+    files, poses, _ = _kitti_sequence(src)
+    (dst / "image_0").mkdir(parents=True)
+    for new, old in enumerate(frames):
+        (dst / "image_0" / f"{new:06d}.png").symlink_to(files[old].resolve())
+    (dst / "poses.txt").write_text("".join(poses[k] + "\n" for k in frames), encoding="utf-8")
+    (dst / "times.txt").write_text("".join(t + "\n" for t in times), encoding="utf-8")
+    for f in src.iterdir():
+        if f.is_file() and (f.name.startswith("calib") or f.name == "speed.csv"):
+            shutil.copy(f, dst / f.name)
+
+
 def subsample_kitti(src: Path, dst: Path, every: int) -> None:
     """A KITTI-style sequence `dst` holding every `every`-th frame of `src` from frame 0:
     image_0/ (symlinks, renumbered), poses.txt and times.txt (10 Hz when `src` has none) of
     the same frames; calibration files and speed.csv (relative to the first image, which
     is kept) copied as they are."""
-    files = sorted((src / "image_0").glob("*.png"))
+    files, _, times = _kitti_sequence(src)
     keep = list(range(0, len(files), every))
-    (dst / "image_0").mkdir(parents=True)
-    for new, old in enumerate(keep):
-        (dst / "image_0" / f"{new:06d}.png").symlink_to(files[old].resolve())
-    poses = (src / "poses.txt").read_text(encoding="utf-8").splitlines()
-    times_file = src / "times.txt"
-    times = (times_file.read_text(encoding="utf-8").split() if times_file.exists()
-             else [f"{k / 10.0:.6e}" for k in range(len(files))])
-    (dst / "poses.txt").write_text("".join(poses[k] + "\n" for k in keep), encoding="utf-8")
-    (dst / "times.txt").write_text("".join(times[k] + "\n" for k in keep), encoding="utf-8")
-    for f in src.iterdir():
-        if f.is_file() and (f.name.startswith("calib") or f.name == "speed.csv"):
-            shutil.copy(f, dst / f.name)
+    _write_kitti_sequence(src, dst, keep, [times[k] for k in keep])
 
 
 def shown_at_kitti(src: Path, dst: Path, fps: float) -> None:
@@ -397,22 +412,12 @@ def shown_at_kitti(src: Path, dst: Path, fps: float) -> None:
     the speed reference does not see the repeats."""
     from dashvo.speed.reference import reference_speed_from_poses
 
-    files = sorted((src / "image_0").glob("*.png"))
-    lines = (src / "poses.txt").read_text(encoding="utf-8").splitlines()
-    times_file = src / "times.txt"
-    times = (np.loadtxt(times_file, ndmin=1) if times_file.exists()
-             else np.arange(len(files)) / 10.0)
+    _, _, text = _kitti_sequence(src)
+    times = np.array([float(t) for t in text])
     slots = np.arange(times[0], times[-1] + 0.5 / fps, 1.0 / fps)
     shown = np.clip(np.searchsorted(times, slots), 1, len(times) - 1)
     shown -= (slots - times[shown - 1]) < (times[shown] - slots)  # the nearer of the two
-    (dst / "image_0").mkdir(parents=True)
-    for new, old in enumerate(shown):
-        (dst / "image_0" / f"{new:06d}.png").symlink_to(files[old].resolve())
-    (dst / "poses.txt").write_text("".join(lines[k] + "\n" for k in shown), encoding="utf-8")
-    (dst / "times.txt").write_text("".join(f"{t:.6e}\n" for t in slots), encoding="utf-8")
-    for f in src.iterdir():
-        if f.is_file() and (f.name.startswith("calib") or f.name == "speed.csv"):
-            shutil.copy(f, dst / f.name)
+    _write_kitti_sequence(src, dst, [int(k) for k in shown], [f"{t:.6e}" for t in slots])
     if not (src / "speed.csv").exists():
         poses = np.loadtxt(src / "poses.txt", ndmin=2).reshape(-1, 3, 4)
         rt, rv = reference_speed_from_poses(times, poses)

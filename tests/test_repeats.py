@@ -69,17 +69,41 @@ def test_a_still_camera_and_black_frames_are_not_repeats():
 
 
 def test_a_repeat_differs_from_the_clips_views_by_a_small_share():
-    """The bound is the clip's own: a frame moved by a tenth of the others' motion is a
-    view (kept), one within the encoder's residual of the last is a repeat."""
-    views = drifting_texture(40, step=3.0)
+    """After views 4 px apart, a frame within the encoder's residual of the last is a
+    repeat, and one moved by half the views' motion is a view."""
+    texture = drifting_texture(60, step=1.0)  # 1 px apart
     detector = RepeatDetector()
-    for image in views[:10]:
+    for image in texture[0:40:4]:
         assert not detector.is_repeat(image)
+    last = texture[36]
     rng = np.random.default_rng(2)
-    residual = np.clip(views[9] + rng.normal(0, 0.3, views[9].shape), 0, 255).astype(np.uint8)
+    residual = np.clip(np.rint(last + rng.normal(0, 0.3, last.shape)), 0, 255).astype(np.uint8)
     assert detector.is_repeat(residual)
-    assert detector.is_repeat(views[9])
-    assert not detector.is_repeat(views[10])
+    assert detector.is_repeat(last)
+    assert not detector.is_repeat(texture[38])
+
+
+def test_on_smooth_footage_the_bound_is_the_clips_own():
+    """Views of a smooth, low-contrast scene differ by less than a grey level (at the
+    quarter size compared); there the clip's own differences set the bound: a frame moved
+    by half the views' motion is still a view, the encoder's residual a repeat."""
+    rng = np.random.default_rng(3)
+    big = cv2.GaussianBlur(rng.uniform(0, 255, (300, 420)), (0, 0), 10.0)
+    big = 128 + (big - big.mean()) / big.std() * 8.0
+
+    def view(x: int) -> np.ndarray:
+        return np.clip(big[30:270, x:x + 320], 0, 255).astype(np.uint8)
+
+    detector = RepeatDetector()
+    for x in range(0, 40, 2):  # views 2 px apart
+        assert not detector.is_repeat(view(x))
+    small = cv2.resize(view(38), None, fx=0.25, fy=0.25, interpolation=cv2.INTER_AREA)
+    moved = cv2.resize(view(36), None, fx=0.25, fy=0.25, interpolation=cv2.INTER_AREA)
+    assert cv2.mean(cv2.absdiff(small, moved))[0] < 1.0  # below the absolute bound
+    residual = np.clip(np.rint(view(38) + rng.normal(0, 0.3, (240, 320))), 0,
+                       255).astype(np.uint8)
+    assert detector.is_repeat(residual)
+    assert not detector.is_repeat(view(39))
 
 
 @pytest.mark.parametrize("source_fps,shown_fps", [(10.0, 12.5), (10.0, 15.0), (10.0, 25.0),
@@ -162,8 +186,8 @@ def shown_at(data_dir, tmp_path_factory):
 
 @pytest.mark.parametrize("skip", [True, False])
 def test_converted_footage_reads_the_drives_length(shown_at, skip):
-    """Measured (metric at 1.65 m): snippet_a shown at 15 frames/s reads +3.0 % with the
-    repeats held, -24 % when each is tracked as a frame (the vehicle seems to stop for a
+    """Measured (metric at 1.65 m): snippet_a shown at 15 frames/s reads +1.5 % with the
+    repeats held, -24.3 % when each is tracked as a frame (the vehicle seems to stop for a
     frame, and the road's lengths jump: the speed filter takes them for a poor measurement);
     as recorded it reads +1.0 %. Every slot gets a pose, a repeat its twin's."""
     folder, gt = shown_at

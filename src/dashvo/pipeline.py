@@ -145,7 +145,9 @@ class VisualOdometry:
         self.camera = camera
         self.cfg = config
         self.interval = self._shown_interval = config.motion_interval(fps)
-        self._interval_rate: float | None = None  # the frame rate `interval` is set for
+        # the frame rate taken that `interval` was set for, once a conversion showed: set once
+        # a conversion, not followed frame by frame (its estimate wavers about a rounding)
+        self._interval_rate: float | None = None
         self.speed = speed
         self.scale = scale
         self.imu = imu  # the gyro prior of `--imu auto`, None without

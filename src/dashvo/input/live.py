@@ -164,13 +164,15 @@ class LiveSource(FrameSource):
         if not width or not height:
             self._container.close()
             raise InputError(f"{path}: the video stream has no frame size")
-        display = stream_display(stream, None, square_pixels)
+        display = None
         if autorotate and self.live_kind is LiveKind.FILE:  # a stream is not read twice
             try:
                 with av.open(path) as probe:
                     display = stream_display(stream, probe, square_pixels)
             except av.error.FFmpegError:
                 pass  # read as stored; the stream's own reading says what is wrong
+        if display is None:
+            display = stream_display(stream, None, square_pixels)
         super().__init__(Path(path), width, height, max_width, prefetch_frames=4,
                          display=display)
 

@@ -65,6 +65,9 @@ class RepeatDetector:
             self._diffs.clear()
             return False
         diff = float(cv2.mean(cv2.absdiff(small, last))[0])
+        if diff >= ABSOLUTE:  # a view whatever the history: most frames end here
+            self._diffs.append(diff)
+            return False
         if len(self._diffs) >= HISTORY_MIN:
             bound = min(ABSOLUTE, RELATIVE * float(np.median(self._diffs)))
         else:
