@@ -140,3 +140,49 @@ def test_focal_scale_keeps_the_lens_model_and_everything_but_fx_fy():
     for bad in (0.0, -1.0, float("nan"), float("inf")):
         with pytest.raises(CameraError, match="focal scale"):
             fish.with_focal_scale(bad)
+
+
+def test_an_equidistant_fisheye_without_coefficients_is_not_a_pinhole():
+    """k1..k4 = 0 is the equidistant projection r = f theta: a ray 60 deg off the axis lands
+    f pi / 3 from the centre, not f tan(60 deg) (a pinhole's)."""
+    K = np.array([[300.0, 0, 320], [0, 300.0, 240], [0, 0, 1]])
+    cam = CameraModel(K, 640, 480, np.zeros(4), model="fisheye")
+    assert cam.has_distortion
+    r = 300.0 * np.pi / 3
+    ideal = cam.undistort_points(np.array([[320.0 + r, 240.0]]))
+    assert np.allclose(ideal, [[320.0 + 300.0 * np.tan(np.pi / 3), 240.0]], atol=1e-3)
+    assert abs(cam.hfov_deg - 2 * np.degrees(320.0 / 300.0)) < 1e-6
+
+
+@pytest.mark.parametrize("model, dist", [("pinhole", [-0.2, 0.05, 0.001, -0.002, 0.0]),
+                                         ("fisheye", [0.05, -0.01, 0.002, -0.0005]),
+                                         ("fisheye", [0.0, 0.0, 0.0, 0.0])])
+def test_distort_points_is_the_lens_projection(model, dist):
+    """Ideal pixels -> the pixels OpenCV's projection of their rays gives; undistorting
+    brings them back (to OpenCV's iterative undistortion's accuracy)."""
+    import cv2
+
+    K = np.array([[400.0, 0, 330], [0, 410.0, 235], [0, 0, 1]])
+    D = np.array(dist)
+    cam = CameraModel(K, 640, 480, D, model=model)
+    ideal = np.stack(np.meshgrid(np.linspace(-20, 660, 7), np.linspace(-20, 500, 5)),
+                     axis=-1).reshape(-1, 2)
+    rays = np.c_[(ideal - K[:2, 2]) / [400.0, 410.0], np.ones(len(ideal))].reshape(-1, 1, 3)
+    project = cv2.fisheye.projectPoints if model == "fisheye" else cv2.projectPoints
+    expected, _ = project(rays, np.zeros(3), np.zeros(3), K, D)
+    distorted = cam.distort_points(ideal)
+    assert np.allclose(distorted, expected.reshape(-1, 2), atol=1e-6)
+    assert np.allclose(cam.undistort_points(distorted), ideal, atol=0.1)
+    fine = cam.ideal_grid(40)
+    assert fine.shape == (12, 16, 2)
+    assert np.allclose(fine[2, 3], cam.undistort_points(np.array([[120.0, 80.0]]))[0])
+
+
+@pytest.mark.parametrize("fisheye", [True, False])
+def test_camera_from_a_diagonal_field_of_view_sees_it_at_the_corners(fisheye):
+    cam = CameraModel.from_diagonal_fov(848, 480, 137.4 if fisheye else 100.0, fisheye, "test")
+    assert cam.is_guess and cam.model == ("fisheye" if fisheye else "pinhole")
+    corner = cam.undistort_points(np.array([[-0.5, -0.5]]))[0]  # the image's outer corner
+    ray = np.array([(corner[0] - cam.cx) / cam.fx, (corner[1] - cam.cy) / cam.fy, 1.0])
+    angle = np.degrees(np.arccos(ray[2] / np.linalg.norm(ray)))
+    assert abs(2 * angle - (137.4 if fisheye else 100.0)) < 0.05

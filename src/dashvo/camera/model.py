@@ -11,6 +11,7 @@ import numpy as np
 from dashvo.errors import CameraError
 
 DEFAULT_HFOV_DEG = 70.0
+GRID_MAX_ANGLE_DEG = 85.0  # ideal_grid: rays further off a fisheye's axis have no position
 
 
 @dataclass
@@ -26,6 +27,9 @@ class CameraModel:
     source: str = "given"
     is_guess: bool = False
     model: str = "pinhole"
+    # ideal_grid's grids by step, made on first use
+    _ideal_grids: dict[int, np.ndarray] = field(default_factory=dict, init=False, repr=False,
+                                                compare=False)
 
     def __post_init__(self) -> None:
         if self.model not in ("pinhole", "fisheye"):
@@ -59,11 +63,31 @@ class CameraModel:
 
     @property
     def has_distortion(self) -> bool:
-        return bool(np.any(np.abs(self.dist) > 1e-12))
+        """Whether pixel positions differ from a pinhole's: a fisheye always does (its
+        equidistant projection, k1..k4 = 0, is not a pinhole)."""
+        return self.model == "fisheye" or bool(np.any(np.abs(self.dist) > 1e-12))
 
     @property
     def hfov_deg(self) -> float:
+        """Horizontal field of view (deg) through the principal row's ends (a fisheye's
+        angle, not its pinhole-equivalent)."""
+        if self.model == "fisheye":
+            return math.degrees(2 * float(self._fisheye_angle(self.width / (2 * self.fx))))
         return math.degrees(2 * math.atan(self.width / (2 * self.fx)))
+
+    def _fisheye_angle(self, theta_d: np.ndarray | float) -> np.ndarray:
+        """The rays' angles (rad) from the axis whose distorted angles are `theta_d`:
+        theta_d = theta (1 + k1 theta^2 + k2 theta^4 + k3 theta^6 + k4 theta^8), by Newton
+        (a step is not taken where the polynomial stops rising)."""
+        k = self.dist[:4]
+        target = np.asarray(theta_d, dtype=np.float64)
+        theta = target.copy()
+        for _ in range(20):
+            t2 = theta * theta
+            f = theta * (1 + t2 * (k[0] + t2 * (k[1] + t2 * (k[2] + t2 * k[3])))) - target
+            df = 1 + t2 * (3 * k[0] + t2 * (5 * k[1] + t2 * (7 * k[2] + t2 * 9 * k[3])))
+            theta = np.where(df > 0, theta - f / np.where(df > 0, df, 1.0), theta)
+        return theta
 
     @classmethod
     def from_fov(cls, width: int, height: int, hfov_deg: float = DEFAULT_HFOV_DEG) -> CameraModel:
@@ -74,6 +98,23 @@ class CameraModel:
         K = np.array([[f, 0, (width - 1) / 2], [0, f, (height - 1) / 2], [0, 0, 1]])
         return cls(K, width, height, source=f"guess: {hfov_deg:g} deg horizontal field of view",
                    is_guess=True)
+
+    @classmethod
+    def from_diagonal_fov(cls, width: int, height: int, dfov_deg: float, fisheye: bool,
+                          source: str) -> CameraModel:
+        """A guess from the field of view across the image's diagonal: an equidistant
+        fisheye (r = f theta, k1..k4 = 0: the barrel of a wide action-camera lens, to first
+        order) or a pinhole; square pixels, centred principal point."""
+        if not 1.0 < dfov_deg < (250.0 if fisheye else 179.0):
+            raise CameraError(f"diagonal field of view of {dfov_deg} degrees is not a lens's")
+        half = math.radians(dfov_deg) / 2
+        r = math.hypot(width, height) / 2
+        f = r / half if fisheye else r / math.tan(half)
+        K = np.array([[f, 0, (width - 1) / 2], [0, f, (height - 1) / 2], [0, 0, 1]])
+        if fisheye:
+            return cls(K, width, height, np.zeros(4), source=source, is_guess=True,
+                       model="fisheye")
+        return cls(K, width, height, source=source, is_guess=True)
 
     def scaled(self, width: int, height: int) -> CameraModel:
         """The same camera for images resized to `width` x `height`."""
@@ -125,6 +166,37 @@ class CameraModel:
         if self.model == "fisheye":
             return cv2.fisheye.undistortPoints(p, self.K, self.dist, P=self.K).reshape(-1, 2)
         return cv2.undistortPoints(p, self.K, self.dist, P=self.K).reshape(-1, 2)
+
+    def distort_points(self, pts: np.ndarray) -> np.ndarray:
+        """(N, 2) ideal pixel positions (same K) -> (N, 2) distorted pixel positions: the
+        inverse of `undistort_points` (NaN stays NaN)."""
+        p = np.asarray(pts, dtype=np.float64).reshape(-1, 2)
+        if not self.has_distortion or len(p) == 0:
+            return p.copy()
+        xn = (p - [self.cx, self.cy]) / [self.fx, self.fy]
+        xn[:, 0] -= self.K[0, 1] / self.fx * xn[:, 1]
+        if self.model == "fisheye":
+            out = cv2.fisheye.distortPoints(xn.reshape(-1, 1, 2), self.K, self.dist)
+        else:
+            obj = np.c_[xn, np.ones(len(xn))].reshape(-1, 1, 3)
+            out, _ = cv2.projectPoints(obj, np.zeros(3), np.zeros(3), self.K, self.dist)
+        return out.reshape(-1, 2)
+
+    def ideal_grid(self, step: int) -> np.ndarray:
+        """(ceil(H / step), ceil(W / step), 2) ideal pixel positions of the distorted pixels
+        (x, y) = step * (col, row): where each part of the image looks on a pinhole's image
+        plane (cached per step). NaN where a fisheye's ray is GRID_MAX_ANGLE_DEG or more off
+        the axis: a pinhole has no such position (at 90 deg it is at infinity)."""
+        if step not in self._ideal_grids:
+            ys, xs = np.mgrid[0:self.height:step, 0:self.width:step]
+            xy = np.stack([xs, ys], axis=-1).reshape(-1, 2).astype(np.float64)
+            ideal = self.undistort_points(xy)
+            if self.model == "fisheye":
+                r = np.hypot((xy[:, 0] - self.cx) / self.fx, (xy[:, 1] - self.cy) / self.fy)
+                limit = math.radians(GRID_MAX_ANGLE_DEG)
+                ideal[self._fisheye_angle(r) >= limit] = np.nan
+            self._ideal_grids[step] = ideal.reshape(*xs.shape, 2)
+        return self._ideal_grids[step]
 
     def to_dict(self) -> dict:
         return {
