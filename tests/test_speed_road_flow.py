@@ -231,3 +231,60 @@ def test_corners_lost_and_taken_again_at_one_pixel_are_marked_retaken():
     assert np.isfinite(retaken[on]).sum() >= 0.5 * on.sum() > 0
     assert np.isfinite(retaken[~on]).sum() <= 0.05 * (~on).sum()
     assert np.all(retaken[np.isfinite(retaken)] <= t - STILL_HELD_S)
+
+
+def _fisheye(w=320, h=240, f=110.0):
+    from dashvo.camera.model import CameraModel
+
+    K = np.array([[f, 0, (w - 1) / 2], [0, f, (h - 1) / 2], [0, 0, 1]])
+    return CameraModel(K, w, h, np.zeros(4), model="fisheye")
+
+
+def test_a_polygon_of_ideal_pixels_is_placed_where_the_lens_shows_it():
+    """Every pixel of the mask is inside the polygon exactly when its ideal (pinhole)
+    position is; without distortion the mask is the polygon's."""
+    from dashvo.camera.model import CameraModel
+    from dashvo.speed.region import lens_polygon_mask, polygon_mask
+
+    poly = np.array([[140.0, 130.0], [180.0, 130.0], [520.0, 600.0], [-200.0, 600.0]])
+    cam = _fisheye()
+    mask = lens_polygon_mask(cam, poly, step=1)
+    ideal = cam.ideal_grid(1).reshape(-1, 2)
+    inside = np.array([cv2.pointPolygonTest(poly.astype(np.float32), (float(x), float(y)),
+                                            True) for x, y in ideal])
+    clear = np.abs(inside) > 1.0  # not on the edge, where rounding decides
+    assert np.array_equal(mask.ravel()[clear], inside[clear] > 0)
+    assert mask.sum() > 0.1 * mask.size
+    assert not np.array_equal(mask, polygon_mask(320, 240, poly))
+    pinhole = CameraModel(cam.K, 320, 240)
+    assert np.array_equal(lens_polygon_mask(pinhole, poly), polygon_mask(320, 240, poly))
+
+
+def test_the_prediction_of_ideal_pixels_is_taken_through_the_lens():
+    """A road homography of ideal pixels (a 30 px jump, beyond one pyramid level) moves a
+    fisheye's pixels by other amounts across the frame: followed through the lens, the
+    points are found where the lens shows them (within a px: the patches shear); taken as
+    pixels, far fewer are."""
+    cam = _fisheye()
+    base = _texture(seed=2)
+    jump = 30.0
+    H = np.array([[1.0, 0, 0], [0, 1.0, jump], [0, 0, 1.0]])
+    # the second frame: each of its pixels shows the first frame's pixel H^-1 maps it from
+    ideal = cam.ideal_grid(1).reshape(-1, 2)
+    back = cam.distort_points(ideal - [0.0, jump]).reshape(240, 320, 2).astype(np.float32)
+    moved = cv2.remap(base, back[..., 0], back[..., 1], cv2.INTER_LINEAR,
+                      borderMode=cv2.BORDER_REFLECT)
+    mask = np.zeros(base.shape, bool)
+    mask[100:225, 60:260] = True
+    found = []
+    for lens in (cam, None):
+        flow = RoadFlow(320, 240, max_points=60, levels=1, lens=lens)
+        flow.set_region(mask)
+        flow.set_prediction(H)
+        flow.track(base)
+        flow.track(moved)
+        start, end, *_ = flow.close_window()
+        truth = cam.distort_points(cam.undistort_points(start) + [0.0, jump])
+        found.append(int((np.linalg.norm(end - truth, axis=1) < 1.0).sum()))
+    assert found[0] >= 55
+    assert found[1] < 0.7 * found[0]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from dashvo.camera.model import CameraModel
 from dashvo.errors import ConfigError
 
 
@@ -29,6 +30,27 @@ def polygon_mask(width: int, height: int, corners: np.ndarray) -> np.ndarray:
     mask = np.zeros((height, width), np.uint8)
     cv2.fillPoly(mask, [np.round(corners).astype(np.int32)], 1)
     return mask.astype(bool)
+
+
+def lens_polygon_mask(camera: CameraModel, corners: np.ndarray, step: int = 4) -> np.ndarray:
+    """(H, W) bool mask of `camera`'s (distorted) image, True where a pixel's ideal (pinhole)
+    position lies inside the polygon `corners` (K, 2) ideal px: a polygon drawn with K alone
+    (a corridor on the road) placed on the image the lens makes, `step` px at a time.
+    Without distortion, `polygon_mask`."""
+    if not camera.has_distortion:
+        return polygon_mask(camera.width, camera.height, corners)
+    grid = camera.ideal_grid(step)
+    seen = np.isfinite(grid).all(axis=2)
+    flat = grid[seen]
+    lo = flat.min(axis=0)
+    cols, rows = np.ceil((flat.max(axis=0) - lo) / step).astype(int) + 2
+    canvas = polygon_mask(int(cols), int(rows), (np.asarray(corners) - lo) / step)
+    at = np.where(seen[..., None], (grid - lo) / step, 0.0)
+    ix = np.clip(np.round(at[..., 0]).astype(int), 0, cols - 1)
+    iy = np.clip(np.round(at[..., 1]).astype(int), 0, rows - 1)
+    small = (canvas[iy, ix] & seen).astype(np.uint8)
+    big = np.repeat(np.repeat(small, step, axis=0), step, axis=1)
+    return big[: camera.height, : camera.width].astype(bool)
 
 
 def grid_index(xy: np.ndarray, shape: tuple[int, ...], cell: int = 1

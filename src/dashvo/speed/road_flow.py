@@ -20,6 +20,7 @@ from typing import Any, NamedTuple
 import cv2
 import numpy as np
 
+from dashvo.camera.model import CameraModel
 from dashvo.speed.region import grid_index
 from dashvo.speed.still_mask import RetakenSpots
 
@@ -52,7 +53,8 @@ class RoadFlow:
     def __init__(self, width: int, height: int, max_points: int = 120,
                  min_distance: float = 8.0, quality: float = 0.01, window: int = 21,
                  levels: int = 3, fb_threshold: float = 0.5, border: int = 8,
-                 warp: bool = False, partial: bool = True, retry: bool = False):
+                 warp: bool = False, partial: bool = True, retry: bool = False,
+                 lens: CameraModel | None = None):
         self.width, self.height = width, height
         self.max_points = max_points
         self.min_distance = min_distance
@@ -62,6 +64,9 @@ class RoadFlow:
         self.warp = warp  # follow on the frame before warped by the prediction
         self.partial = partial  # keep the points lost within a window, as far as they went
         self.retry = retry  # look for the points lost on the frame warped by the prediction
+        # the camera whose distortion lies between the pixels followed and the prediction's
+        # ideal (pinhole) pixels; None: none
+        self.lens = lens if lens is not None and lens.has_distortion else None
         self._lk: dict[str, Any] = dict(winSize=(window, window), maxLevel=levels,
                                         criteria=_CRITERIA)
         self.region: np.ndarray | None = None  # (H, W) uint8, 255 = road
@@ -78,6 +83,7 @@ class RoadFlow:
         self._times: list[float] = []  # the window's frame times so far (its first frame's on)
         self._frames = 0  # frames tracked
         self.prediction: np.ndarray | None = None  # (3, 3) road homography, frame to frame
+        self._warp: np.ndarray | None = None  # the prediction as one homography of the pixels
         self._roi = (0, 0, width, height)  # x0, y0, x1, y1 of the part of the frames tracked
         self._prev: np.ndarray | None = None
         self._seed_pending = True
@@ -86,9 +92,28 @@ class RoadFlow:
         self.retaken = np.zeros(0, np.float64)  # see WindowTracks
 
     def set_prediction(self, H: np.ndarray | None) -> None:
-        """Where road points go from one frame to the next: a (3, 3) pixel homography (the
-        road's recent motion), or None to predict each point from its own last motion."""
+        """Where road points go from one frame to the next: a (3, 3) homography of ideal
+        (pinhole) pixels (the road's recent motion), or None to predict each point from its
+        own last motion."""
         self.prediction = None if H is None else np.asarray(H, dtype=np.float64)
+        self._warp = self.prediction
+        if self.prediction is not None and self.lens is not None:
+            self._warp = self._distorted_homography(self.prediction)
+
+    def _distorted_homography(self, H: np.ndarray) -> np.ndarray:
+        """The homography of distorted pixels closest to the ideal pixels' `H` over the part
+        of the frames tracked (a lens's warp is no homography; this one moves the frame
+        before for the warped search, while each point's prediction is exact)."""
+        assert self.lens is not None
+        x0, y0, x1, y1 = self._roi
+        gx, gy = np.meshgrid(np.linspace(x0, x1 - 1, 8), np.linspace(y0, y1 - 1, 8))
+        grid = np.stack([gx.ravel(), gy.ravel()], axis=1)
+        moved = self._through(H, grid)
+        ok = np.isfinite(moved).all(axis=1)
+        if ok.sum() < 4:
+            return H
+        Hd, _ = cv2.findHomography(grid[ok], moved[ok], 0)
+        return H if Hd is None else Hd
 
     def set_region(self, mask: np.ndarray | None, margin: int = 48,
                    drop: np.ndarray | None = None) -> None:
@@ -211,10 +236,10 @@ class RoadFlow:
         point's patch then looks as it will in the next frame (nearer road grows and shears
         from frame to frame, which Lucas-Kanade's shifted window does not model), and only
         the prediction's error is left to find."""
-        assert self.prediction is not None
+        assert self._warp is not None
         h, w = prev.shape
         shift = np.array([[1, 0, off[0]], [0, 1, off[1]], [0, 0, 1]], np.float64)
-        return cv2.warpPerspective(prev, np.linalg.inv(shift) @ self.prediction @ shift,
+        return cv2.warpPerspective(prev, np.linalg.inv(shift) @ self._warp @ shift,
                                    (w, h), flags=cv2.INTER_LINEAR,
                                    borderMode=cv2.BORDER_REPLICATE)
 
@@ -240,10 +265,17 @@ class RoadFlow:
         a prediction), and whether it could (N,) bool: in front of the camera."""
         if self.prediction is None:
             return None, np.zeros(len(self.pts), bool)
-        q = np.c_[self.pts, np.ones(len(self.pts))] @ self.prediction.T
+        g = self._through(self.prediction, self.pts)
+        return g, np.isfinite(g).all(axis=1)
+
+    def _through(self, H: np.ndarray, pts: np.ndarray) -> np.ndarray:
+        """(N, 2) px: the pixels `pts` (N, 2) moved by the ideal pixels' homography `H`,
+        through the lens when there is one; NaN where the move leaves the camera's front."""
+        ideal = pts if self.lens is None else self.lens.undistort_points(pts)
+        q = np.c_[ideal, np.ones(len(ideal))] @ H.T
         with np.errstate(divide="ignore", invalid="ignore"):
-            g = q[:, :2] / q[:, 2:3]
-        return g, np.isfinite(g).all(axis=1) & (q[:, 2] > 0)
+            g = np.where(q[:, 2:3] > 0, q[:, :2] / q[:, 2:3], np.nan)
+        return g if self.lens is None else self.lens.distort_points(g)
 
     def _seed(self, image: np.ndarray, time: float) -> None:
         self._seed_pending = False

@@ -53,7 +53,7 @@ from dashvo.speed.plane import (
     tilted_pitch,
     travel_on_road,
 )
-from dashvo.speed.region import grid_index, polygon_mask
+from dashvo.speed.region import grid_index, lens_polygon_mask
 from dashvo.speed.road_flow import RoadFlow, structure_tensors, texture_along
 from dashvo.speed.sample import SpeedSample
 from dashvo.speed.still_mask import (
@@ -97,7 +97,7 @@ class RoadPlaneScale:
         self.flow = RoadFlow(camera.width, camera.height, p.max_points, p.min_distance,
                              p.quality, p.lk_window, p.lk_levels, p.fb_threshold,
                              warp=p.lk_warp, partial=p.partial_tracks,
-                             retry=p.lk_retry == "on") \
+                             retry=p.lk_retry == "on", lens=camera) \
             if p.road_flow else None
         fz = cfg.fusion
         self.speed_filter = SpeedFilter(fz.accel_noise * self.h, fz.gate, fz.reset_after,
@@ -503,7 +503,7 @@ class RoadPlaneScale:
                     since = np.where(again_held & ~held, again, since)
                     held |= again_held
         if p.vo_features and len(vo_start):
-            keep = self._off_overlays(vo_start)
+            keep = self._off_overlays(self.camera.distort_points(vo_start))
             parts0.append(np.asarray(vo_start, dtype=np.float64)[keep])
             parts1.append(np.asarray(vo_end, dtype=np.float64)[keep])
             tensors.append(road.vo_tensor[keep])
@@ -559,7 +559,7 @@ class RoadPlaneScale:
             return
         poly = corridor_polygon(self.K, n, p.corridor_width, p.corridor_length,
                                 curvature=bend)
-        mask = polygon_mask(self.camera.width, self.camera.height, poly)
+        mask = lens_polygon_mask(self.camera, poly)
         overlay = np.zeros_like(mask)
         still = self.still.cells()
         if still.any():

@@ -308,14 +308,18 @@ class Speedometer:
         s = p.speed if np.isfinite(p.speed) else self._last_speed
         if not np.isfinite(s) or s <= 0:
             return xy
-        z = self.ground.distance(float(xy[1]))
+        x, y = self._undistort(xy)  # the ground model is a pinhole's: ideal pixels
+        z = self.ground.distance(y)
         if not math.isfinite(z):
             return xy
         z_next = max(z - s * dt, 0.3 * z)
         v_next = self.ground.row(z_next)
         vh = self.ground.horizon_row
-        x_next = self.camera.cx + (xy[0] - self.camera.cx) * (v_next - vh) / max(xy[1] - vh, 1.0)
-        return np.array([x_next, v_next])
+        x_next = self.camera.cx + (x - self.camera.cx) * (v_next - vh) / max(y - vh, 1.0)
+        ideal = np.array([x_next, v_next])
+        if self._distorted:
+            return self.camera.distort_points(ideal.reshape(1, 2))[0]
+        return ideal
 
     def _track(self, image: np.ndarray, time: float, dt: float | None) -> np.ndarray:
         cfg = self.cfg
