@@ -27,10 +27,15 @@ from dashvo.pipeline import FrameObserver, Gap, VisualOdometry
 from dashvo.speed.road_scale import RoadPlaneScale
 from dashvo.speed.sample import SpeedSample
 from dashvo.speed.stage import FrameSpeedSource, SpeedStage
+from dashvo.telemetry.settings import read_gopro_settings
 from dashvo.trajectory.integrate import PoseRecord
 
 if TYPE_CHECKING:  # scipy.spatial, loaded only with --imu auto
     from dashvo.telemetry.imu_prior import RotationPrior
+
+# a lens whose mode the recording does not name is taken as a fisheye above this diagonal
+# field of view (deg): no pinhole lens of an action or dash camera reaches it
+FISHEYE_FROM_DEG = 120.0
 
 
 @dataclass
@@ -100,7 +105,28 @@ def resolve_camera(source: FrameSource, camera_file: str | os.PathLike | None,
         return cam
     if source.camera is not None and fov_deg is None:
         return source.camera
+    if fov_deg is None:
+        lens = _lens_camera(source)
+        if lens is not None:
+            return lens
     return CameraModel.from_fov(source.width, source.height, fov_deg or DEFAULT_HFOV_DEG)
+
+
+def _lens_camera(source: FrameSource) -> CameraModel | None:
+    """A guess from the lens a GoPro recording names (its mode and diagonal field of view),
+    or None when the input is not one or does not say."""
+    path = getattr(source, "path", None)
+    if path is None or not os.path.isfile(path):
+        return None
+    settings = read_gopro_settings(path)
+    if settings is None or settings.diagonal_fov_deg is None:
+        return None
+    fisheye = settings.lens.fisheye if settings.lens is not None \
+        else settings.diagonal_fov_deg > FISHEYE_FROM_DEG
+    kind = "equidistant fisheye" if fisheye else "pinhole"
+    return CameraModel.from_diagonal_fov(
+        source.width, source.height, settings.diagonal_fov_deg, fisheye,
+        f"guess from the recording's lens settings: {settings.describe()} ({kind})")
 
 
 def _process_frames(source: FrameSource, vo: VisualOdometry,

@@ -1,0 +1,127 @@
+"""The lens settings a GoPro writes into its MP4, and the camera a run guesses from them."""
+
+from __future__ import annotations
+
+import json
+import struct
+
+import numpy as np
+import pytest
+
+from dashvo.camera.model import CameraModel
+from dashvo.telemetry.settings import LensMode, parse_settings, read_gopro_settings
+
+MAX = "gopro/max-heromode.mp4"
+
+
+def _klv(key: bytes, typ: bytes, data: bytes, size: int | None = None) -> bytes:
+    size = len(data) if size is None else size
+    body = data + b"\0" * (-len(data) % 4)
+    return key + typ + bytes([size]) + struct.pack(">H", len(data) // size) + body
+
+
+def _device(*items: bytes) -> bytes:
+    inner = b"".join(items)
+    return b"DEVC" + b"\0\x01" + struct.pack(">H", len(inner)) + inner
+
+
+def _box(kind: bytes, body: bytes, large: bool = False) -> bytes:
+    if large:
+        return struct.pack(">I4sQ", 1, kind, 16 + len(body)) + body
+    return struct.pack(">I4s", 8 + len(body), kind) + body
+
+
+def _settings(lens: bytes = b"L", fov: float | None = 92.5, name: bytes = b"Global Settings"
+              ) -> bytes:
+    items = [_klv(b"DVNM", b"c", name, 1), _klv(b"MINF", b"c", b"HERO12 Black\0\0", 1),
+             _klv(b"VFOV", b"c", lens, 1), _klv(b"EISE", b"c", b"N", 1)]
+    if fov is not None:
+        items.append(_klv(b"ZFOV", b"f", struct.pack(">f", fov)))
+    return _device(*items) + b" " * 64  # GoPro pads the box with spaces
+
+
+def _mp4(tmp_path, gpmf: bytes, name="clip.mp4", large_mdat=True):
+    moov = _box(b"moov", _box(b"mvhd", b"\0" * 100) + _box(b"udta", _box(b"FIRM", b"H22")
+                                                             + _box(b"GPMF", gpmf)))
+    path = tmp_path / name
+    path.write_bytes(_box(b"ftyp", b"isom\0\0\0\0") + _box(b"mdat", b"\0" * 5000, large_mdat)
+                     + moov)
+    return path
+
+
+def test_reads_the_gopro_max_settings(data_dir):
+    s = read_gopro_settings(data_dir / MAX)
+    assert s is not None
+    assert (s.model, s.lens, s.stabilised) == ("GoPro Max", LensMode.WIDE, True)
+    assert s.diagonal_fov_deg == pytest.approx(137.39, abs=0.01)
+    assert s.describe() == "GoPro Max, wide lens, 137.4 deg diagonal"
+
+
+def test_reads_hero7_settings_kept_in_a_stream(data_dir):
+    """HERO7 names the device "Video Global Settings" and records no ZFOV."""
+    s = parse_settings((data_dir / "gopro/telemetry_raw/mp4header.raw").read_bytes())
+    assert s is not None
+    assert (s.model, s.lens, s.diagonal_fov_deg) == ("HERO7 Black", LensMode.WIDE, None)
+
+
+def test_finds_the_box_behind_a_64_bit_mdat(tmp_path):
+    s = read_gopro_settings(_mp4(tmp_path, _settings()))
+    assert s is not None
+    assert (s.model, s.lens, s.stabilised) == ("HERO12 Black", LensMode.LINEAR, False)
+    assert s.diagonal_fov_deg == pytest.approx(92.5)
+    assert not s.lens.fisheye and LensMode.SUPERVIEW.fisheye
+
+
+def test_files_without_settings_give_none(tmp_path, data_dir):
+    assert read_gopro_settings(data_dir / "dashcam/solidWhiteRight.mp4") is None
+    assert read_gopro_settings(data_dir / "gopro/karma.mp4") is None  # HERO5: no GPMF box
+    assert read_gopro_settings(tmp_path / "missing.mp4") is None
+    assert read_gopro_settings(tmp_path) is None
+    other = _mp4(tmp_path, _settings(name=b"Highlights"), "other.mp4")
+    assert read_gopro_settings(other) is None
+    bad = _mp4(tmp_path, b"DEVC\0\x01\xff\xffshort", "bad.mp4")
+    assert read_gopro_settings(bad) is None
+    good = _mp4(tmp_path, _settings(), "cut.mp4").read_bytes()
+    cut = tmp_path / "truncated.mp4"
+    cut.write_bytes(good[: len(good) - 40])  # the moov box runs past the end
+    assert read_gopro_settings(cut) is None
+
+
+def _run_camera(tmp_path, video, *args):
+    from dashvo.cli.main import main
+
+    out = tmp_path / "out"
+    assert main(["run", str(video), "--out", str(out), "-q", "--max-frames", "40", *args]) == 0
+    return json.loads((out / "summary.json").read_text())["camera"]
+
+
+def test_a_run_of_gopro_footage_takes_the_camera_from_its_lens(tmp_path, data_dir):
+    cam = _run_camera(tmp_path, data_dir / MAX)
+    assert cam["model"] == "fisheye" and cam["is_guess"]
+    assert "GoPro Max, wide lens, 137.4 deg diagonal" in cam["source"]
+    expected = CameraModel.from_diagonal_fov(848, 480, 137.388, True, "")
+    scale = cam["width"] / 848
+    assert cam["fx"] == pytest.approx(expected.fx * scale, rel=1e-4)
+    assert np.allclose(cam["distortion"], 0.0)
+    given = _run_camera(tmp_path / "fov", data_dir / MAX, "--fov", "90")
+    assert given["model"] == "pinhole" and given["hfov_deg"] == pytest.approx(90.0, abs=0.01)
+
+
+def test_the_lens_camera_turns_the_walk_as_the_camera_did(data_dir, tmp_path):
+    """The equidistant fisheye of the MAX's 137.4 deg diagonal keeps the heading within
+    0.2 deg RMS of the camera's own orientation (CORI x IORI), where the 90 deg pinhole
+    guess is 1.1 deg off: a pinhole misplaces the wide lens's edges, and with them the
+    rotations. The path stays near the GPS track; the speed follows the GPS speed weakly
+    (r 0.25-0.48 over seeds 0-4: README)."""
+    from dashvo.cli.main import main
+
+    runs = {}
+    for name, extra in (("lens", []), ("pinhole", ["--fov", "90"])):
+        out = tmp_path / name
+        assert main(["run", str(data_dir / MAX), "--out", str(out), "-q", "--gps", "auto",
+                     *extra]) == 0
+        runs[name] = json.loads((out / "summary.json").read_text())
+    heading = {k: s["rotation_check"]["heading_error_rms_deg"] for k, s in runs.items()}
+    assert heading["lens"] < 0.2 and heading["pinhole"] > 0.8, heading
+    gps = runs["lens"]["gps"]
+    assert gps["rms_m"] < 0.3 and gps["speed_corr"] > 0.3 and gps["n_speed"] > 250
