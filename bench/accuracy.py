@@ -16,16 +16,17 @@ Runs per drive:
 - KITTI (`kitti/snippet_a`, `kitti/seq00_200`, `kitti/raw_0005`): a unit-free run (no camera
   height: sim3 ATE and headings) and a metric run (`--camera-height 1.65`: path length,
   KITTI t_err / r_err, SE3 ATE, speed against the ground truth).
-- GoPro `gopro/max-heromode.mp4`: `--gps auto --fov 90` (path against its GPS5 track) and
-  `--speedometry on --gps auto` (visual speed against GPS speed; 70 deg guessed camera), the
-  two commands of the README.
+- GoPro `gopro/max-heromode.mp4`: `--gps auto`, the camera guessed from the lens settings the
+  recording names (an equidistant fisheye of its 137.4 deg diagonal field of view): the path
+  against its GPS5 track, the heading against the camera's own orientation, the visual speed
+  against the GPS speed (README).
   `gopro_imu` is the same two runs with `--imu auto` (the gyro turns the trajectory).
 - dashcam `dashcam/solidWhiteRight.mp4`: no ground truth; the median metric speed at the
   assumed camera height DASHCAM_HEIGHT_M, beside the speed the lane dashes pass at
   (`dashvo.evaluation.lane_dashes`, the US federal 40 ft period: an independent reference
   that needs no camera model; California's 48 ft would make it 20 % higher).
 The peer (`bench/peer.py`, mono-vo's method without ground-truth scale) runs once per
-KITTI drive and on the GoPro clip (90 deg, as dashvo's path run); it is deterministic.
+KITTI drive and on the GoPro clip (with the same camera as dashvo's run); it is deterministic.
 
 `--seeds` runs every dashvo run once per seed, with `speed.seed` and `motion.seed` (the
 samples of the essential matrix's robust fit) set by a temporary TOML (merged with a
@@ -70,7 +71,6 @@ from dashvo.trajectory.readers import Trajectory, read_trajectory
 
 KITTI_HEIGHT_M = 1.65  # KITTI recording car: left grey camera above the road
 DASHCAM_HEIGHT_M = 1.35  # assumed for solidWhiteRight.mp4 (no calibration, no ground truth)
-GOPRO_FOV_DEG = 90.0  # README: the GoPro path run guesses a 90 deg horizontal field of view
 RUN_TIMEOUT_S = 900.0
 BENCH_DIR = Path(__file__).resolve().parent
 DASHVO_SRC = Path(dashvo.__file__).resolve().parents[1]
@@ -208,11 +208,10 @@ DRIVES = (
 # dashvo's runs per kind of drive: variant -> `dashvo run` arguments
 VARIANTS: dict[str, dict[str, list[str]]] = {
     "kitti": {"unit-free": [], "metric": ["--camera-height", str(KITTI_HEIGHT_M)]},
-    "gopro": {"path": ["--gps", "auto", "--fov", f"{GOPRO_FOV_DEG:g}"],
-              "speed": ["--speedometry", "on", "--gps", "auto"]},
+    "gopro": {"path": ["--gps", "auto"]},
     "dashcam": {"metric": ["--camera-height", str(DASHCAM_HEIGHT_M)]},
 }
-PEER_ARGS: dict[str, list[str]] = {"kitti": [], "gopro": ["--fov", f"{GOPRO_FOV_DEG:g}"]}
+PEER_ARGS: dict[str, list[str]] = {"kitti": [], "gopro": []}
 
 
 @dataclass(frozen=True)
@@ -247,13 +246,13 @@ COLUMNS = (
     Column("speed_corr", "v_r", "{:.2f}",
            "metric run: Pearson r of the smoothed speed vs reference speed"),
     Column("gps_rms_m", "GPS_m", "{:.3f}",
-           f"GoPro (--gps auto --fov {GOPRO_FOV_DEG:g}): path RMS vs GPS5 after 2D "
+           "GoPro (--gps auto, the camera from the lens settings): path RMS vs GPS5 after 2D "
            "similarity (m)"),
     Column("imu_heading_rms_deg", "IMUyaw", "{:.2f}",
            "GoPro path run: heading RMS against the camera's own orientation CORI x IORI "
            "(deg; with --imu auto partly circular: CORI is GoPro's fusion of the same gyro)"),
     Column("gps_speed_corr", "GPS_r", "{:.2f}",
-           "GoPro (--speedometry on --gps auto, 70 deg guess): Pearson r, visual vs GPS speed"),
+           "GoPro (the same run): Pearson r, visual vs GPS speed"),
     Column("median_speed_mps", "v_med", "{:.1f}",
            f"dashcam (--camera-height {DASHCAM_HEIGHT_M}, assumed): median smoothed speed, m/s"
            " (no ground truth)"),
@@ -270,8 +269,7 @@ VARIANT_COLUMNS = {
     ("kitti", "metric"): ("path_err_pct", "t_err_pct", "path_err_measured_pct",
                           "t_err_measured_pct", "r_err_deg_100m", "ate_se3_m",
                           "speed_med_rel_err_pct", "speed_corr"),
-    ("gopro", "path"): ("gps_rms_m", "imu_heading_rms_deg"),
-    ("gopro", "speed"): ("gps_speed_corr",),
+    ("gopro", "path"): ("gps_rms_m", "imu_heading_rms_deg", "gps_speed_corr"),
     ("dashcam", "metric"): ("median_speed_mps", "lane_dash_mps", "lane_dash_err_pct"),
     ("kitti", "peer"): ("ate_pct", "heading_change_err_deg", "heading_max_err_deg"),
     ("gopro", "peer"): ("gps_rms_m",),
@@ -533,14 +531,12 @@ def _dashvo_metrics(task: Task, out: Path, s: Settings, o: Outcome) -> None:
             raise RuntimeError(f"no GPS check in summary.json: {gps.get('skipped', gps)}")
         m["gps"] = gps
         m["rotation_check"] = summary.get("rotation_check")
-        if task.variant == "path":
-            rms = (m["rotation_check"] or {}).get("heading_error_rms_deg")
-            m["imu_heading_rms_deg"] = math.nan if rms is None else float(rms)
-            m["gps_rms_m"] = _gps_rms(s.data / d.path, est)
-            _cross_check(o, "GPS RMS (m)", m["gps_rms_m"], gps.get("rms_m"), tol=1e-3)
-        else:
-            corr = gps.get("speed_corr")
-            m["gps_speed_corr"] = math.nan if corr is None else float(corr)
+        rms = (m["rotation_check"] or {}).get("heading_error_rms_deg")
+        m["imu_heading_rms_deg"] = math.nan if rms is None else float(rms)
+        m["gps_rms_m"] = _gps_rms(s.data / d.path, est)
+        _cross_check(o, "GPS RMS (m)", m["gps_rms_m"], gps.get("rms_m"), tol=1e-3)
+        corr = gps.get("speed_corr")
+        m["gps_speed_corr"] = math.nan if corr is None else float(corr)
     elif d.kind == "dashcam":
         samples = read_speed_csv(out / "speed.csv")
         m["median_speed_mps"] = float(np.median([x.smoothed for x in samples]))
@@ -854,8 +850,7 @@ def main(argv: list[str] | None = None) -> int:
             "shown_at": args.shown_at,
             "seeds": args.seeds,
             "extra_dashvo_args": args.dashvo_arg,
-            "constants": {"kitti_height_m": KITTI_HEIGHT_M, "dashcam_height_m": DASHCAM_HEIGHT_M,
-                          "gopro_fov_deg": GOPRO_FOV_DEG},
+            "constants": {"kitti_height_m": KITTI_HEIGHT_M, "dashcam_height_m": DASHCAM_HEIGHT_M},
             "wall_seconds": wall,
             "cpu_seconds_of_runs": cpu,
             "columns": {c.key: {"header": c.header, "meaning": c.meaning} for c in COLUMNS},
