@@ -86,16 +86,18 @@ def atheris_run(name: str, seconds: float, crashes: Path, extra: list[str]) -> i
     """One atheris process per target (atheris.Fuzz() never returns); its exit code."""
     import tempfile
 
-    corpus = Path(tempfile.mkdtemp(prefix=f"dashvo-fuzz-{name}-"))
-    for i, s in enumerate(seeds(name)):
-        (corpus / f"seed{i}").write_bytes(s)
     crashes.mkdir(parents=True, exist_ok=True)
     log = crashes / f"{name}.log"
-    cmd = [sys.executable, __file__, name, "--child", f"-max_total_time={int(seconds)}",
-           "-max_len=65536", "-rss_limit_mb=4096", "-timeout=20", "-print_final_stats=1",
-           f"-artifact_prefix={crashes}/{name}-", *extra, str(corpus)]
-    with log.open("w") as f:
-        rc = subprocess.call(cmd, stdout=f, stderr=subprocess.STDOUT)
+    # the corpus (seeds and what libFuzzer adds) is the run's own: removed after it
+    with tempfile.TemporaryDirectory(prefix=f"dashvo-fuzz-{name}-") as folder:
+        corpus = Path(folder)
+        for i, s in enumerate(seeds(name)):
+            (corpus / f"seed{i}").write_bytes(s)
+        cmd = [sys.executable, __file__, name, "--child", f"-max_total_time={int(seconds)}",
+               "-max_len=65536", "-rss_limit_mb=4096", "-timeout=20", "-print_final_stats=1",
+               f"-artifact_prefix={crashes}/{name}-", *extra, str(corpus)]
+        with log.open("w") as f:
+            rc = subprocess.call(cmd, stdout=f, stderr=subprocess.STDOUT)
     text = log.read_text(errors="replace")
     runs = re.findall(r"stat::number_of_executed_units:\s*(\d+)", text)
     cov = re.findall(r"cov: (\d+) ft: (\d+)", text)

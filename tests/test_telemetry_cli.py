@@ -33,6 +33,9 @@ def test_max_heromode_exports(data_dir, tmp_path, capsys):
     assert len(rows) == 191 and float(rows[0]["lat"]) == pytest.approx(33.12677)
     summary = json.loads(js.read_text())
     assert summary["gps"]["points"] == 191 and summary["streams"]["GYRO"]["samples"] == 2082
+    assert "camera: GoPro Max, wide lens, 137.4 deg diagonal; stabilised" in out
+    assert summary["camera"] == {"model": "GoPro Max", "lens": "W", "lens_mode": "wide",
+                                 "diagonal_fov_deg": 137.39, "stabilised": True}
     assert 13.0 < summary["gps"]["path_length_m"] < 14.5
     counts = {p.stem: sum(1 for _ in p.open()) - 1 for p in sens.glob("*.csv")}
     assert counts == {"ACCL": 2082, "GYRO": 2082, "CORI": 316}

@@ -125,3 +125,59 @@ def test_the_lens_camera_turns_the_walk_as_the_camera_did(data_dir, tmp_path):
     assert heading["lens"] < 0.2 and heading["pinhole"] > 0.8, heading
     gps = runs["lens"]["gps"]
     assert gps["rms_m"] < 0.3 and gps["speed_corr"] > 0.3 and gps["n_speed"] > 250
+
+
+def _with_settings(video, gpmf: bytes) -> None:
+    """Put a `udta/GPMF` box at the end of `video`'s moov (which must come after its mdat, as
+    PyAV writes it, so no sample offset moves)."""
+    data = bytearray(video.read_bytes())
+    off = 0
+    while off < len(data):
+        size, kind = struct.unpack(">I4s", data[off:off + 8])
+        if kind == b"moov":
+            break
+        off += size
+    assert kind == b"moov" and off + size == len(data)
+    extra = _box(b"udta", _box(b"GPMF", gpmf))
+    data[off:off + 4] = struct.pack(">I", size + len(extra))
+    video.write_bytes(bytes(data) + extra)
+
+
+@pytest.fixture
+def clip(tmp_path, data_dir):
+    import cv2
+    from conftest import write_grey_clip
+
+    files = sorted((data_dir / "kitti/snippet_a/image_0").glob("*.png"))[:12]
+    frames = [cv2.imread(str(f), cv2.IMREAD_GRAYSCALE)[:, :1200] for f in files]
+    path = tmp_path / "clip.mp4"
+    write_grey_clip(path, frames)
+    return path
+
+
+def _camera_of(tmp_path, video, name):
+    from dashvo.cli.main import main
+
+    out = tmp_path / name
+    assert main(["run", str(video), "--out", str(out), "-q"]) == 0
+    return json.loads((out / "summary.json").read_text())["camera"]
+
+
+def test_a_linear_lens_is_a_pinhole_of_its_diagonal(tmp_path, clip):
+    plain = _camera_of(tmp_path, clip, "plain")
+    assert plain["model"] == "pinhole" and plain["hfov_deg"] == pytest.approx(70.0, abs=0.01)
+    _with_settings(clip, _settings(lens=b"L", fov=92.5))
+    assert read_gopro_settings(clip).lens is LensMode.LINEAR
+    cam = _camera_of(tmp_path, clip, "linear")
+    assert cam["model"] == "pinhole" and "HERO12 Black, linear lens, 92.5 deg" in cam["source"]
+    w, h = cam["width"], cam["height"]
+    half = np.degrees(np.arctan(np.hypot(w, h) / 2 / cam["fx"]))
+    assert 2 * half == pytest.approx(92.5, abs=0.3)  # the processing size's pixel centres
+
+
+def test_a_wide_lens_without_a_field_of_view_keeps_the_guess_and_says_why(tmp_path, clip):
+    _with_settings(clip, _settings(lens=b"W", fov=None))
+    cam = _camera_of(tmp_path, clip, "wide")
+    assert cam["model"] == "pinhole" and cam["hfov_deg"] == pytest.approx(70.0, abs=0.01)
+    assert "wide lens but no field of view" in cam["source"]
+    assert "dashvo calibrate --model fisheye" in cam["source"]

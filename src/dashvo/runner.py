@@ -10,7 +10,7 @@ import contextlib
 import os
 import time
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -105,28 +105,25 @@ def resolve_camera(source: FrameSource, camera_file: str | os.PathLike | None,
         return cam
     if source.camera is not None and fov_deg is None:
         return source.camera
-    if fov_deg is None:
-        lens = _lens_camera(source)
-        if lens is not None:
-            return lens
-    return CameraModel.from_fov(source.width, source.height, fov_deg or DEFAULT_HFOV_DEG)
-
-
-def _lens_camera(source: FrameSource) -> CameraModel | None:
-    """A guess from the lens a GoPro recording names (its mode and diagonal field of view),
-    or None when the input is not one or does not say."""
+    if fov_deg is not None:
+        return CameraModel.from_fov(source.width, source.height, fov_deg)
+    guess = CameraModel.from_fov(source.width, source.height, DEFAULT_HFOV_DEG)
     path = getattr(source, "path", None)
-    if path is None or not os.path.isfile(path):
-        return None
-    settings = read_gopro_settings(path)
-    if settings is None or settings.diagonal_fov_deg is None:
-        return None
-    fisheye = settings.lens.fisheye if settings.lens is not None \
-        else settings.diagonal_fov_deg > FISHEYE_FROM_DEG
-    kind = "equidistant fisheye" if fisheye else "pinhole"
-    return CameraModel.from_diagonal_fov(
-        source.width, source.height, settings.diagonal_fov_deg, fisheye,
-        f"guess from the recording's lens settings: {settings.describe()} ({kind})")
+    settings = read_gopro_settings(path) if path is not None and os.path.isfile(path) else None
+    if settings is None:
+        return guess
+    if settings.diagonal_fov_deg is not None:
+        fisheye = settings.lens.fisheye if settings.lens is not None \
+            else settings.diagonal_fov_deg > FISHEYE_FROM_DEG
+        kind = "equidistant fisheye" if fisheye else "pinhole"
+        return CameraModel.from_diagonal_fov(
+            source.width, source.height, settings.diagonal_fov_deg, fisheye,
+            f"guess from the recording's lens settings: {settings.describe()} ({kind})")
+    if settings.lens is not None and settings.lens.fisheye:  # HERO7 and before: no ZFOV
+        return replace(guess, source=f"{guess.source} (the recording names a "
+                       f"{settings.describe()} but no field of view: far from a pinhole's; "
+                       "a camera file from `dashvo calibrate --model fisheye` fits it)")
+    return guess
 
 
 def _process_frames(source: FrameSource, vo: VisualOdometry,

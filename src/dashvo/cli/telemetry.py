@@ -40,6 +40,7 @@ def run(args: argparse.Namespace) -> int:  # noqa: C901
     from dashvo.telemetry.gps import empty_track_reason, implausible_warning, track_from_telemetry
     from dashvo.telemetry.gpx import write_gpx, write_sensor_csvs, write_track_csv
     from dashvo.telemetry.report import summary_text, telemetry_summary
+    from dashvo.telemetry.settings import read_gopro_settings
     from dashvo.telemetry.source import read_telemetry
 
     for f in (args.gpx, args.csv, args.json):
@@ -62,7 +63,7 @@ def run(args: argparse.Namespace) -> int:  # noqa: C901
         gps_error = str(exc)
     if track is not None and implausible_warning(track):
         print(f"dashvo telemetry: warning: {implausible_warning(track)}", file=sys.stderr)
-    summary = telemetry_summary(tel, track, gps_error)
+    summary = telemetry_summary(tel, track, gps_error, read_gopro_settings(args.input))
     if gps_error and track is not None:
         summary["gps"]["error"] = gps_error
     print(summary_text(summary))

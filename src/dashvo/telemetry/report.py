@@ -5,13 +5,16 @@ from __future__ import annotations
 import numpy as np
 
 from dashvo.telemetry.gps import GpsTrack, track_enu
+from dashvo.telemetry.settings import GoProSettings
 from dashvo.telemetry.streams import Telemetry
 from dashvo.trajectory.poses import path_length
 
 
 def telemetry_summary(tel: Telemetry, track: GpsTrack | None,
-                      gps_error: str | None = None) -> dict:
-    """Streams (samples, rate, span), devices, timing, and the GPS track's quality and extent."""
+                      gps_error: str | None = None,
+                      settings: GoProSettings | None = None) -> dict:
+    """Streams (samples, rate, span), devices, timing, the GPS track's quality and extent,
+    and the camera's recording settings when the file has them."""
     streams = {}
     for name, s in tel.streams.items():
         d = {"name": s.name, "samples": s.count, "device": s.device}
@@ -31,6 +34,12 @@ def telemetry_summary(tel: Telemetry, track: GpsTrack | None,
            "duration_s": None if tel.duration_s is None else round(tel.duration_s, 3),
            "timing": tel.timing, "streams": streams, "warnings": list(tel.warnings)}
     out["gps"] = gps_summary(track) if track is not None else {"error": gps_error}
+    if settings is not None:
+        out["camera"] = {"model": settings.model, "lens": settings.lens_letter,
+                         "lens_mode": settings.lens.name.lower() if settings.lens else None,
+                         "diagonal_fov_deg": None if settings.diagonal_fov_deg is None
+                         else round(settings.diagonal_fov_deg, 2),
+                         "stabilised": settings.stabilised}
     return out
 
 
@@ -68,12 +77,20 @@ def gps_summary(track: GpsTrack) -> dict:
     return d
 
 
+def _camera_line(c: dict) -> str:
+    lens = c["lens_mode"] or (repr(c["lens"]) if c["lens"] else "unnamed")
+    fov = f", {c['diagonal_fov_deg']:.1f} deg diagonal" if c["diagonal_fov_deg"] else ""
+    eis = {True: "; stabilised", False: "; not stabilised"}.get(c["stabilised"], "")
+    return f"  camera: {c['model'] or 'GoPro'}, {lens.replace('_', ' ')} lens{fov}{eis}"
+
+
 def summary_text(s: dict) -> str:
     """Human-readable lines of `telemetry_summary`."""
     lines = [f"{s['source']}",
              f"  devices: {', '.join(s['devices']) or '?'}; {s['payloads']} payloads"
              + (f", {s['duration_s']:.1f} s" if s.get("duration_s") else "")
              + f"; timing: {s['timing']}",
+             *([_camera_line(s["camera"])] if s.get("camera") else []),
              f"  {'stream':<6} {'samples':>8} {'rate Hz':>8} {'t first..last s':>18}  name"]
     for key, d in s["streams"].items():
         rate = f"{d['rate_hz']:.2f}" if "rate_hz" in d else "-"

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import struct
+from collections.abc import Iterator
 from dataclasses import dataclass
 from enum import Enum
 from typing import BinaryIO
@@ -20,7 +21,6 @@ from dashvo.errors import FormatError
 from dashvo.telemetry import klv
 
 MAX_SETTINGS_BYTES = 1 << 20  # the GPMF box holds kilobytes; more is not a GoPro's
-_CONTAINERS = (b"moov", b"udta", b"GPMF")
 
 
 class LensMode(Enum):
@@ -121,39 +121,38 @@ def _devices(data: bytes) -> list[klv.Klv]:
 
 
 def _settings_box(f: BinaryIO, file_size: int) -> bytes | None:
-    """The contents of moov/udta/GPMF, or None without one."""
-    start, end = 0, file_size
-    for name in _CONTAINERS:
-        found = _find_box(f, start, end, name)
-        if found is None:
-            return None
-        start, end = found
-    if end - start > MAX_SETTINGS_BYTES:
+    """The contents of the first moov/udta/GPMF box (in any udta of the moov), or None."""
+    for moov in _boxes(f, 0, file_size, b"moov"):
+        for udta in _boxes(f, *moov, b"udta"):
+            for start, end in _boxes(f, *udta, b"GPMF"):
+                if end - start > MAX_SETTINGS_BYTES:
+                    return None
+                f.seek(start)
+                return f.read(end - start)
         return None
-    f.seek(start)
-    return f.read(end - start)
+    return None
 
 
-def _find_box(f: BinaryIO, start: int, end: int, name: bytes) -> tuple[int, int] | None:
-    """(first, last + 1) byte of the contents of the first box `name` among the boxes in
-    [start, end), or None. Boxes are walked by their headers only (an mdat is skipped)."""
+def _boxes(f: BinaryIO, start: int, end: int, name: bytes) -> Iterator[tuple[int, int]]:
+    """(first, last + 1) byte of the contents of each box `name` among the boxes in
+    [start, end). Boxes are walked by their headers only (an mdat is skipped); the walk
+    stops at a damaged box, as nothing after it can be trusted."""
     off = start
     while off + 8 <= end:
         f.seek(off)
         head = f.read(16)
         if len(head) < 8:
-            return None
+            return
         size, kind = struct.unpack(">I4s", head[:8])
         header = 8
         if size == 1:
             if len(head) < 16:
-                return None
+                return
             size, header = struct.unpack(">Q", head[8:16])[0], 16
         elif size == 0:
             size = end - off
         if size < header or off + size > end:
-            return None  # a damaged box: nothing after it can be trusted
+            return
         if kind == name:
-            return off + header, off + size
+            yield off + header, off + size
         off += size
-    return None
