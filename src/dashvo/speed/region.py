@@ -32,25 +32,41 @@ def polygon_mask(width: int, height: int, corners: np.ndarray) -> np.ndarray:
     return mask.astype(bool)
 
 
+class LensMask:
+    """Places polygons of ideal (pinhole) pixels on `camera`'s distorted image, `step` px at
+    a time: where each image pixel looks is worked out once, here."""
+
+    def __init__(self, camera: CameraModel, step: int = 4):
+        self.width, self.height, self.step = camera.width, camera.height, step
+        grid = camera.ideal_grid(step)
+        self.seen = np.isfinite(grid).all(axis=2)
+        flat = grid[self.seen]
+        self.lo = flat.min(axis=0)
+        self.cols, self.rows = (np.ceil((flat.max(axis=0) - self.lo) / step).astype(int) + 2)
+        at = np.where(self.seen[..., None], (grid - self.lo) / step, 0.0)
+        self.ix = np.clip(np.round(at[..., 0]).astype(int), 0, self.cols - 1)
+        self.iy = np.clip(np.round(at[..., 1]).astype(int), 0, self.rows - 1)
+
+    def __call__(self, corners: np.ndarray) -> np.ndarray:
+        """(H, W) bool, True where a pixel's ideal position lies inside `corners` (K, 2)."""
+        canvas = np.zeros((int(self.rows), int(self.cols)), np.uint8)
+        scaled = (np.asarray(corners, dtype=np.float64) - self.lo) / self.step
+        cv2.fillPoly(canvas, [np.round(scaled).astype(np.int32)], 1)
+        small = canvas[self.iy, self.ix] & self.seen
+        h, w = small.shape
+        big = cv2.resize(small.astype(np.uint8), (w * self.step, h * self.step),
+                         interpolation=cv2.INTER_NEAREST)
+        return big[: self.height, : self.width].astype(bool)
+
+
 def lens_polygon_mask(camera: CameraModel, corners: np.ndarray, step: int = 4) -> np.ndarray:
     """(H, W) bool mask of `camera`'s (distorted) image, True where a pixel's ideal (pinhole)
     position lies inside the polygon `corners` (K, 2) ideal px: a polygon drawn with K alone
     (a corridor on the road) placed on the image the lens makes, `step` px at a time.
-    Without distortion, `polygon_mask`."""
+    Without distortion, `polygon_mask`. (`LensMask` keeps the lens's work for many polygons.)"""
     if not camera.has_distortion:
         return polygon_mask(camera.width, camera.height, corners)
-    grid = camera.ideal_grid(step)
-    seen = np.isfinite(grid).all(axis=2)
-    flat = grid[seen]
-    lo = flat.min(axis=0)
-    cols, rows = np.ceil((flat.max(axis=0) - lo) / step).astype(int) + 2
-    canvas = polygon_mask(int(cols), int(rows), (np.asarray(corners) - lo) / step)
-    at = np.where(seen[..., None], (grid - lo) / step, 0.0)
-    ix = np.clip(np.round(at[..., 0]).astype(int), 0, cols - 1)
-    iy = np.clip(np.round(at[..., 1]).astype(int), 0, rows - 1)
-    small = (canvas[iy, ix] & seen).astype(np.uint8)
-    big = np.repeat(np.repeat(small, step, axis=0), step, axis=1)
-    return big[: camera.height, : camera.width].astype(bool)
+    return LensMask(camera, step)(corners)
 
 
 def grid_index(xy: np.ndarray, shape: tuple[int, ...], cell: int = 1

@@ -53,7 +53,7 @@ from dashvo.speed.plane import (
     tilted_pitch,
     travel_on_road,
 )
-from dashvo.speed.region import grid_index, lens_polygon_mask
+from dashvo.speed.region import LensMask, grid_index, polygon_mask
 from dashvo.speed.road_flow import RoadFlow, structure_tensors, texture_along
 from dashvo.speed.sample import SpeedSample
 from dashvo.speed.still_mask import (
@@ -114,6 +114,8 @@ class RoadPlaneScale:
         self.still_overlay: np.ndarray | None = None
         self._region_normal: np.ndarray | None = None
         self._region_bend = 0.0
+        # where the corridor (drawn with K) lies on a distorted image; None without distortion
+        self._lens_mask = LensMask(camera) if camera.has_distortion else None
         self._last_time: float | None = None
         self._moving_since = -math.inf  # the end of the last window the camera stood still
         self._fitted: list[bool] = []  # whether each recent moving window had a length
@@ -559,7 +561,8 @@ class RoadPlaneScale:
             return
         poly = corridor_polygon(self.K, n, p.corridor_width, p.corridor_length,
                                 curvature=bend)
-        mask = lens_polygon_mask(self.camera, poly)
+        mask = self._lens_mask(poly) if self._lens_mask is not None \
+            else polygon_mask(self.camera.width, self.camera.height, poly)
         overlay = np.zeros_like(mask)
         still = self.still.cells()
         if still.any():
