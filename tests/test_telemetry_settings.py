@@ -70,6 +70,7 @@ def test_finds_the_box_behind_a_64_bit_mdat(tmp_path):
     assert (s.model, s.lens, s.stabilised) == ("HERO12 Black", LensMode.LINEAR, False)
     assert s.diagonal_fov_deg == pytest.approx(92.5)
     assert not s.lens.fisheye and LensMode.SUPERVIEW.fisheye
+    assert LensMode.HYPERVIEW.stretched and not LensMode.WIDE.stretched
 
 
 def test_files_without_settings_give_none(tmp_path, data_dir):
@@ -181,3 +182,10 @@ def test_a_wide_lens_without_a_field_of_view_keeps_the_guess_and_says_why(tmp_pa
     assert cam["model"] == "pinhole" and cam["hfov_deg"] == pytest.approx(70.0, abs=0.01)
     assert "wide lens but no field of view" in cam["source"]
     assert "dashvo calibrate --model fisheye" in cam["source"]
+
+
+def test_a_superview_lens_is_a_fisheye_that_says_its_sides_are_stretched(tmp_path, clip):
+    _with_settings(clip, _settings(lens=b"S", fov=150.0))
+    cam = _camera_of(tmp_path, clip, "superview")
+    assert cam["model"] == "fisheye" and "superview lens, 150.0 deg" in cam["source"]
+    assert "stretches the sides" in cam["source"]

@@ -116,6 +116,8 @@ def resolve_camera(source: FrameSource, camera_file: str | os.PathLike | None,
         fisheye = settings.lens.fisheye if settings.lens is not None \
             else settings.diagonal_fov_deg > FISHEYE_FROM_DEG
         kind = "equidistant fisheye" if fisheye else "pinhole"
+        if settings.lens is not None and settings.lens.stretched:
+            kind += "; this mode stretches the sides, which no lens model here follows"
         return CameraModel.from_diagonal_fov(
             source.width, source.height, settings.diagonal_fov_deg, fisheye,
             f"guess from the recording's lens settings: {settings.describe()} ({kind})")

@@ -38,6 +38,12 @@ class LensMode(Enum):
     def fisheye(self) -> bool:
         return self not in (LensMode.LINEAR, LensMode.NARROW)
 
+    @property
+    def stretched(self) -> bool:
+        """SuperView and HyperView stretch a taller image to 16:9, the sides the most: no
+        radial lens model is exact for them."""
+        return self in (LensMode.SUPERVIEW, LensMode.HYPERVIEW, LensMode.MAX_SUPERVIEW)
+
 
 @dataclass(frozen=True)
 class GoProSettings:
