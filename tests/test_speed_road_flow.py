@@ -288,3 +288,29 @@ def test_the_prediction_of_ideal_pixels_is_taken_through_the_lens():
         found.append(int((np.linalg.norm(end - truth, axis=1) < 1.0).sum()))
     assert found[0] >= 55
     assert found[1] < 0.7 * found[0]
+
+
+def test_the_warped_search_looks_where_the_warp_put_each_patch():
+    """Through a lens the warped frame before is moved by the nearest pixel homography, not
+    by each point's exact prediction: a patch is looked for where the warp put it, so the
+    points found are where the lens shows them (the exact prediction as the start reads
+    them off by the two's difference)."""
+    cam = _fisheye()
+    base = _texture(seed=3)
+    jump = 30.0
+    H = np.array([[1.0, 0, 0], [0, 1.0, jump], [0, 0, 1.0]])
+    ideal = cam.ideal_grid(1).reshape(-1, 2)
+    back = cam.distort_points(ideal - [0.0, jump]).reshape(240, 320, 2).astype(np.float32)
+    moved = cv2.remap(base, back[..., 0], back[..., 1], cv2.INTER_LINEAR,
+                      borderMode=cv2.BORDER_REFLECT)
+    mask = np.zeros(base.shape, bool)
+    mask[100:225, 60:260] = True
+    flow = RoadFlow(320, 240, max_points=60, levels=1, lens=cam, warp=True)
+    flow.set_region(mask)
+    flow.track(base)
+    flow.set_prediction(H)
+    flow.track(moved)
+    start, end, *_ = flow.close_window()
+    truth = cam.distort_points(cam.undistort_points(start) + [0.0, jump])
+    err = np.linalg.norm(end - truth, axis=1)
+    assert len(start) >= 50 and np.median(err) < 0.3 and (err < 1.0).mean() > 0.9

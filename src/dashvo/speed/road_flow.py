@@ -200,8 +200,11 @@ class RoadFlow:
         h, w = prev.shape
         predicted, ok = self._predicted()
         if predicted is not None and self.warp:
-            start = np.where(ok[:, None], predicted, self.pts).astype(np.float32) - off
-            p1, good = self._search(self._warped(prev, off), image, start, start)
+            at, placed = self._in_warped()
+            ok &= placed
+            start = np.where(ok[:, None], at, self.pts).astype(np.float32) - off
+            guess = np.where(ok[:, None], predicted, self.pts).astype(np.float32) - off
+            p1, good = self._search(self._warped(prev, off), image, start, guess)
             good &= ok  # a point the warp cannot place is not looked for
         else:
             moved = self.pts + self.vel
@@ -214,8 +217,11 @@ class RoadFlow:
                 # looked for again on the warped frame: near road that stretched too much
                 # for the shifted window (most of it at highway speed); the points found
                 # keep the plain search's answer
+                at, placed = self._in_warped()
+                again &= placed
+                start = at[again].astype(np.float32) - off
                 guess = predicted[again].astype(np.float32) - off
-                p1[again], good[again] = self._search(self._warped(prev, off), image, guess,
+                p1[again], good[again] = self._search(self._warped(prev, off), image, start,
                                                       guess)
         b = self.border
         good = (good
@@ -230,6 +236,17 @@ class RoadFlow:
         self.pts = p1.astype(np.float32)
         self._keep(good)
         self.age += 1
+
+    def _in_warped(self) -> tuple[np.ndarray, np.ndarray]:
+        """Where each point's patch lies on the warped frame before ((N, 2) px), and whether
+        the warp placed it (N,) bool. Without a lens, the prediction itself; through one,
+        where the warp's homography of pixels puts the point (its patch moved with it), which
+        the point's exact prediction is only near."""
+        assert self._warp is not None
+        q = np.c_[self.pts, np.ones(len(self.pts))] @ self._warp.T
+        with np.errstate(divide="ignore", invalid="ignore"):
+            at = q[:, :2] / q[:, 2:3]
+        return at, np.isfinite(at).all(axis=1) & (q[:, 2] > 0)
 
     def _warped(self, prev: np.ndarray, off: np.ndarray) -> np.ndarray:
         """The frame before (its part at `off`), moved as the road is predicted to move: each
