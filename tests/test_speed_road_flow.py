@@ -242,13 +242,13 @@ def _fisheye(w=320, h=240, f=110.0):
 
 def test_a_polygon_of_ideal_pixels_is_placed_where_the_lens_shows_it():
     """Every pixel of the mask is inside the polygon exactly when its ideal (pinhole)
-    position is; without distortion the mask is the polygon's."""
-    from dashvo.camera.model import CameraModel
-    from dashvo.speed.region import lens_polygon_mask, polygon_mask
+    position is, at steps of 1 px; at steps of 4 px (a run's) all but the cells on the
+    polygon's edge agree."""
+    from dashvo.speed.region import LensMask, polygon_mask
 
     poly = np.array([[140.0, 130.0], [180.0, 130.0], [520.0, 600.0], [-200.0, 600.0]])
     cam = _fisheye()
-    mask = lens_polygon_mask(cam, poly, step=1)
+    mask = LensMask(cam, step=1)(poly)
     ideal = cam.ideal_grid(1).reshape(-1, 2)
     inside = np.array([cv2.pointPolygonTest(poly.astype(np.float32), (float(x), float(y)),
                                             True) for x, y in ideal])
@@ -256,8 +256,8 @@ def test_a_polygon_of_ideal_pixels_is_placed_where_the_lens_shows_it():
     assert np.array_equal(mask.ravel()[clear], inside[clear] > 0)
     assert mask.sum() > 0.1 * mask.size
     assert not np.array_equal(mask, polygon_mask(320, 240, poly))
-    pinhole = CameraModel(cam.K, 320, 240)
-    assert np.array_equal(lens_polygon_mask(pinhole, poly), polygon_mask(320, 240, poly))
+    coarse = LensMask(cam, step=4)(poly)
+    assert (coarse == mask).mean() > 0.99
 
 
 def test_the_prediction_of_ideal_pixels_is_taken_through_the_lens():

@@ -34,7 +34,9 @@ def polygon_mask(width: int, height: int, corners: np.ndarray) -> np.ndarray:
 
 class LensMask:
     """Places polygons of ideal (pinhole) pixels on `camera`'s distorted image, `step` px at
-    a time: where each image pixel looks is worked out once, here."""
+    a time (a corridor on the road, drawn with K alone, on the image the lens makes): where
+    each image pixel looks is worked out once, here. Without distortion `polygon_mask` is
+    the same and cheaper."""
 
     def __init__(self, camera: CameraModel, step: int = 4):
         self.width, self.height, self.step = camera.width, camera.height, step
@@ -57,16 +59,6 @@ class LensMask:
         big = cv2.resize(small.astype(np.uint8), (w * self.step, h * self.step),
                          interpolation=cv2.INTER_NEAREST)
         return big[: self.height, : self.width].astype(bool)
-
-
-def lens_polygon_mask(camera: CameraModel, corners: np.ndarray, step: int = 4) -> np.ndarray:
-    """(H, W) bool mask of `camera`'s (distorted) image, True where a pixel's ideal (pinhole)
-    position lies inside the polygon `corners` (K, 2) ideal px: a polygon drawn with K alone
-    (a corridor on the road) placed on the image the lens makes, `step` px at a time.
-    Without distortion, `polygon_mask`. (`LensMask` keeps the lens's work for many polygons.)"""
-    if not camera.has_distortion:
-        return polygon_mask(camera.width, camera.height, corners)
-    return LensMask(camera, step)(corners)
 
 
 def grid_index(xy: np.ndarray, shape: tuple[int, ...], cell: int = 1
