@@ -116,6 +116,7 @@ def child(name: str, argv: list[str]) -> None:
         import dashvo.camera.io  # noqa: F401
         import dashvo.telemetry.gpx  # noqa: F401
         import dashvo.telemetry.report  # noqa: F401
+        import dashvo.telemetry.settings  # noqa: F401
         import dashvo.telemetry.source  # noqa: F401
         import dashvo.trajectory.readers  # noqa: F401
     atheris.Setup([sys.argv[0], *argv], TARGETS[name])

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import struct
 from pathlib import Path
 
 MAX_SEED_BYTES = 32768
@@ -39,6 +40,7 @@ BUILTIN: dict[str, list[bytes]] = {
         b"P0: 500 0 320 0 0 500 240 0 0 0 1 0\nP1: 500 0 320 -100 0 500 240 0 0 0 1 0\n",
     ],
     "gpmf": [],
+    "mp4settings": [],
 }
 
 # files of the shared data folder used as seeds (those present), per target
@@ -50,7 +52,24 @@ DATA_FILES: dict[str, list[str]] = {
                    "trajectories/evo/V102_groundtruth.csv"],
     "gps": ["gpmf_streams/hero05.csv", "gpmf_streams/hero05.gpx"],
     "camera": ["kitti/snippet_a/calib.txt"],
+    "mp4settings": ["gopro/telemetry_raw/mp4header.raw"],
 }
+
+
+def _box(kind: bytes, body: bytes) -> bytes:
+    return struct.pack(">I4s", 8 + len(body), kind) + body
+
+
+def _settings_mp4(gpmf: bytes) -> bytes:
+    """A small MP4 whose moov holds `gpmf` as its udta/GPMF box, after an mdat."""
+    return (_box(b"ftyp", b"isom\0\0\0\0") + _box(b"mdat", b"\0" * 64)
+            + _box(b"moov", _box(b"mvhd", b"\0" * 100) + _box(b"udta", _box(b"GPMF", gpmf))))
+
+
+_ZFOV = b"ZFOVf\x04\x00\x01" + struct.pack(">f", 137.4)
+_SETTINGS = (b"DEVC\0\x01\x00\x44" + b"DVNMc\x01\x00\x0fGlobal Settings\0"
+             + b"MINFc\x01\x00\x09GoPro Max\0\0\0" + b"VFOVc\x01\x00\x01W\0\0\0" + _ZFOV)
+BUILTIN["mp4settings"] = [_settings_mp4(_SETTINGS), _SETTINGS]
 
 
 def data_folder() -> Path | None:
@@ -73,4 +92,6 @@ def seeds(target: str) -> list[bytes]:
             if p.is_file():
                 with p.open("rb") as f:
                     out.append(f.read(MAX_SEED_BYTES))
+                if target == "mp4settings":  # a settings box's contents: also in an MP4
+                    out.append(_settings_mp4(out[-1]))
     return out

@@ -81,6 +81,20 @@ def camera(data: bytes) -> None:
     _with_file(data, ".yaml", lambda p: read_camera(p, (640, 480)))
 
 
+def mp4settings(data: bytes) -> None:
+    """An MP4's boxes, for the recording settings in moov/udta/GPMF (`dashvo run`'s camera
+    guess, `dashvo telemetry`): None or settings, never an exception; and the box's contents
+    parsed on their own (settings, None or a FormatError)."""
+    from dashvo.telemetry.settings import parse_settings, read_gopro_settings
+
+    _with_file(data, ".mp4", read_gopro_settings)
+    try:
+        parse_settings(data)
+    except DashvoError:
+        pass
+
+
 TARGETS: dict[str, Callable[[bytes], None]] = {
     "gpmf": gpmf, "trajectory": trajectory, "gps": gps, "camera": camera,
+    "mp4settings": mp4settings,
 }
