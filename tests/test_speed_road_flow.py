@@ -260,22 +260,37 @@ def test_a_polygon_of_ideal_pixels_is_placed_where_the_lens_shows_it():
     assert (coarse == mask).mean() > 0.99
 
 
+JUMP = 30.0  # px of ideal pixels the road moves down between the two frames of _lens_pair
+
+
+def _lens_pair(seed):
+    """A fisheye, a textured frame, the next frame as the fisheye sees a move of JUMP ideal
+    px down (each of its pixels shows the first frame's pixel the move comes from), the
+    move as a homography of ideal pixels, and a road region."""
+    cam = _fisheye()
+    base = _texture(seed=seed)
+    ideal = cam.ideal_grid(1).reshape(-1, 2)
+    back = cam.distort_points(ideal - [0.0, JUMP]).reshape(240, 320, 2).astype(np.float32)
+    moved = cv2.remap(base, back[..., 0], back[..., 1], cv2.INTER_LINEAR,
+                      borderMode=cv2.BORDER_REFLECT)
+    mask = np.zeros(base.shape, bool)
+    mask[100:225, 60:260] = True
+    return cam, base, moved, np.array([[1.0, 0, 0], [0, 1.0, JUMP], [0, 0, 1.0]]), mask
+
+
+def _errors(cam, flow):
+    """The window's points and how far (px) each was found from where the lens shows it."""
+    start, end, *_ = flow.close_window()
+    truth = cam.distort_points(cam.undistort_points(start) + [0.0, JUMP])
+    return start, np.linalg.norm(end - truth, axis=1)
+
+
 def test_the_prediction_of_ideal_pixels_is_taken_through_the_lens():
     """A road homography of ideal pixels (a 30 px jump, beyond one pyramid level) moves a
     fisheye's pixels by other amounts across the frame: followed through the lens, the
     points are found where the lens shows them (within a px: the patches shear); taken as
     pixels, far fewer are."""
-    cam = _fisheye()
-    base = _texture(seed=2)
-    jump = 30.0
-    H = np.array([[1.0, 0, 0], [0, 1.0, jump], [0, 0, 1.0]])
-    # the second frame: each of its pixels shows the first frame's pixel H^-1 maps it from
-    ideal = cam.ideal_grid(1).reshape(-1, 2)
-    back = cam.distort_points(ideal - [0.0, jump]).reshape(240, 320, 2).astype(np.float32)
-    moved = cv2.remap(base, back[..., 0], back[..., 1], cv2.INTER_LINEAR,
-                      borderMode=cv2.BORDER_REFLECT)
-    mask = np.zeros(base.shape, bool)
-    mask[100:225, 60:260] = True
+    cam, base, moved, H, mask = _lens_pair(seed=2)
     found = []
     for lens in (cam, None):
         flow = RoadFlow(320, 240, max_points=60, levels=1, lens=lens)
@@ -283,9 +298,7 @@ def test_the_prediction_of_ideal_pixels_is_taken_through_the_lens():
         flow.set_prediction(H)
         flow.track(base)
         flow.track(moved)
-        start, end, *_ = flow.close_window()
-        truth = cam.distort_points(cam.undistort_points(start) + [0.0, jump])
-        found.append(int((np.linalg.norm(end - truth, axis=1) < 1.0).sum()))
+        found.append(int((_errors(cam, flow)[1] < 1.0).sum()))
     assert found[0] >= 55
     assert found[1] < 0.7 * found[0]
 
@@ -295,22 +308,11 @@ def test_the_warped_search_looks_where_the_warp_put_each_patch():
     by each point's exact prediction: a patch is looked for where the warp put it, so the
     points found are where the lens shows them (the exact prediction as the start reads
     them off by the two's difference)."""
-    cam = _fisheye()
-    base = _texture(seed=3)
-    jump = 30.0
-    H = np.array([[1.0, 0, 0], [0, 1.0, jump], [0, 0, 1.0]])
-    ideal = cam.ideal_grid(1).reshape(-1, 2)
-    back = cam.distort_points(ideal - [0.0, jump]).reshape(240, 320, 2).astype(np.float32)
-    moved = cv2.remap(base, back[..., 0], back[..., 1], cv2.INTER_LINEAR,
-                      borderMode=cv2.BORDER_REFLECT)
-    mask = np.zeros(base.shape, bool)
-    mask[100:225, 60:260] = True
+    cam, base, moved, H, mask = _lens_pair(seed=3)
     flow = RoadFlow(320, 240, max_points=60, levels=1, lens=cam, warp=True)
     flow.set_region(mask)
     flow.track(base)
     flow.set_prediction(H)
     flow.track(moved)
-    start, end, *_ = flow.close_window()
-    truth = cam.distort_points(cam.undistort_points(start) + [0.0, jump])
-    err = np.linalg.norm(end - truth, axis=1)
+    start, err = _errors(cam, flow)
     assert len(start) >= 50 and np.median(err) < 0.3 and (err < 1.0).mean() > 0.9

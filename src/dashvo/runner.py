@@ -83,7 +83,8 @@ class PipelineResult:
 def resolve_camera(source: FrameSource, camera_file: str | os.PathLike | None,
                    fov_deg: float | None) -> CameraModel:
     """The camera at the size of the source's frames as shown (upright, square pixels): a
-    file, the sequence's own, or a FOV guess."""
+    file, the sequence's own, a pinhole of `fov_deg`, a guess from the lens settings a GoPro
+    recording names (its mode and diagonal field of view), or the 70 deg pinhole guess."""
     if camera_file is not None:
         cam = read_camera(os.fspath(camera_file), (source.width, source.height))
         try:

@@ -48,7 +48,9 @@ class WindowTracks(NamedTuple):
 class RoadFlow:
     """Road points of the current window. `track(image)` once per frame, in order;
     `close_window()` at the last frame of each window; `set_region(mask)` whenever the road
-    region changes. Holds two images (the last frame and a window start)."""
+    region changes. Holds two images (the last frame and a window start). Positions are the
+    images' pixels; with a distorted `lens` the prediction's homography is of ideal pixels
+    and is taken through it."""
 
     def __init__(self, width: int, height: int, max_points: int = 120,
                  min_distance: float = 8.0, quality: float = 0.01, window: int = 21,
