@@ -2,8 +2,9 @@
 
 GoPro cameras (HERO7 on, MAX) write a GPMF device "Global Settings" into the MP4's
 `moov/udta/GPMF` box: MINF (model), VFOV (lens mode letter), ZFOV (diagonal field of view,
-deg, HERO8 on and MAX), EISE (electronic stabilisation). They describe the image the
-recording holds, so a run without a camera file can start from the lens instead of a guess.
+deg; the MAX writes it, HERO7 does not), EISE (electronic stabilisation). They describe the
+image the recording holds, so a run without a camera file can start from the lens instead
+of a guess.
 The box is read here with a few seeks: PyAV does not expose `udta`, and an MP4 box walk to
 one box is too small a job for a dependency (pymp4 and mutagen parse whole files).
 """
@@ -48,7 +49,7 @@ class LensMode(Enum):
 @dataclass(frozen=True)
 class GoProSettings:
     """What the recording says about its camera: `model` ("GoPro Max", "HERO7 Black"),
-    `lens` (None when the letter is not known), `diagonal_fov_deg` (None before HERO8),
+    `lens` (None when the letter is not known), `diagonal_fov_deg` (None where not written: HERO7),
     `stabilised` (electronic stabilisation on)."""
 
     model: str
@@ -82,7 +83,7 @@ def parse_settings(data: bytes) -> GoProSettings | None:
     for dev in _devices(data):
         name = dev.find("DVNM")
         if name is None or not klv.text(data, name).endswith("Global Settings"):
-            continue  # "Global Settings" (HERO8 on, MAX), "Video Global Settings" (HERO7)
+            continue  # "Global Settings" (MAX), "Video Global Settings" (HERO7)
         items: dict[str, klv.Klv] = {}
         for c in dev.children:  # HERO7 keeps them in a stream
             for item in c.children if c.key == "STRM" else [c]:
