@@ -186,3 +186,14 @@ def test_camera_from_a_diagonal_field_of_view_sees_it_at_the_corners(fisheye):
     ray = np.array([(corner[0] - cam.cx) / cam.fx, (corner[1] - cam.cy) / cam.fy, 1.0])
     angle = np.degrees(np.arccos(ray[2] / np.linalg.norm(ray)))
     assert abs(2 * angle - (137.4 if fisheye else 100.0)) < 0.05
+
+
+def test_a_camera_file_with_an_apostrophe_in_a_field_reads_back(tmp_path):
+    """OpenCV writes an apostrophe in a double-quoted string as \\', which YAML has not; a
+    video path written beside the intrinsics (refine-focal) must not make the file
+    unreadable."""
+    cam = CameraModel.from_fov(640, 480)
+    write_camera(tmp_path / "c.yaml", cam, {"refine_video": "/videos/Bob's drive.mp4",
+                                            "note": 'say "hi" \\ back'})
+    assert "\\'" in (tmp_path / "c.yaml").read_text()
+    assert np.allclose(read_camera(tmp_path / "c.yaml").K, cam.K)

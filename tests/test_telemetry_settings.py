@@ -106,6 +106,16 @@ def test_a_run_of_gopro_footage_takes_the_camera_from_its_lens(tmp_path, data_di
     assert np.allclose(cam["distortion"], 0.0)
     given = _run_camera(tmp_path / "fov", data_dir / MAX, "--fov", "90")
     assert given["model"] == "pinhole" and given["hfov_deg"] == pytest.approx(90.0, abs=0.01)
+    # the run writes the camera it assumed; given back, it is the same camera and run
+    from dashvo.camera.io import read_camera
+
+    written = read_camera(tmp_path / "out" / "camera.yaml")
+    assert written.model == "fisheye" and written.fx == pytest.approx(cam["fx"])
+    again = _run_camera(tmp_path / "again", data_dir / MAX, "--camera",
+                        str(tmp_path / "out" / "camera.yaml"))
+    assert again["fx"] == pytest.approx(cam["fx"]) and again["model"] == "fisheye"
+    assert ((tmp_path / "again" / "out" / "trajectory.tum").read_bytes()
+            == (tmp_path / "out" / "trajectory.tum").read_bytes())
 
 
 def test_the_lens_camera_turns_the_walk_as_the_camera_did(data_dir, tmp_path):

@@ -38,7 +38,7 @@ if TYPE_CHECKING:  # scipy.spatial, loaded only with --imu auto
 RUN_OUTPUTS = ("trajectory.tum", "trajectory.kitti", "trajectory.csv", "trajectory.png",
                "summary.json", "speed.csv", "speed.png", "evaluation", "gps_overlay.png",
                "trajectory_geo.gpx", "trajectory_geo.geojson", "speed_reference.csv", "frames",
-               "report.html") + FUSION_OUTPUTS
+               "report.html", "camera.yaml") + FUSION_OUTPUTS
 
 
 def run(input: str | os.PathLike, *, out: str | os.PathLike | None = None,

@@ -94,7 +94,10 @@ def _parse_document(p: Path, text: str) -> dict:
         if text.lstrip().startswith("{"):
             data = json.loads(text)
         else:  # OpenCV's "%YAML:1.0" header is not a YAML directive
-            data = yaml.load(re.sub(r"\A\s*%YAML[^\n]*\n", "", text), Loader=Loader)
+            body = re.sub(r"\A\s*%YAML[^\n]*\n", "", text)
+            # OpenCV writes an apostrophe in a double-quoted string as \', which YAML has not
+            # (a file path such as "Bob's drive.mp4" beside the intrinsics)
+            data = yaml.load(body.replace("\\'", "'"), Loader=Loader)
     except (yaml.YAMLError, ValueError, RecursionError) as exc:
         raise CameraError(f"camera file {p} is not valid YAML/JSON") from exc
     if not isinstance(data, dict):

@@ -1,4 +1,5 @@
-"""Write a run's files: trajectories, CSV, plot and summary.json (each whole or not at all)."""
+"""Write a run's files: trajectories, CSV, plot, the camera and summary.json (each whole or
+not at all)."""
 
 from __future__ import annotations
 
@@ -6,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from dashvo.camera.io import write_camera
+from dashvo.camera.model import CameraModel
 from dashvo.outputs import write_json
 from dashvo.report.plots import plot_trajectory
 from dashvo.runner import PipelineResult
@@ -24,6 +27,7 @@ def write_run_outputs(result: PipelineResult, out: Path, summary: dict,
         "tum": write_tum(out / "trajectory.tum", times, poses),
         "kitti": write_kitti(out / "trajectory.kitti", poses),
         "csv": write_trajectory_csv(out / "trajectory.csv", [r.__dict__ for r in rec]),
+        "camera": _write_camera(out / "camera.yaml", result.camera),
     }
     lost = np.array([r.state == "lost" for r in rec])
     name = Path(result.source.path).name
@@ -37,3 +41,11 @@ def write_run_outputs(result: PipelineResult, out: Path, summary: dict,
                           for k, v in files.items()} | {"summary": "summary.json"}
     files["summary"] = write_json(out / "summary.json", summary)
     return files
+
+
+def _write_camera(path: Path, camera: CameraModel) -> Path:
+    """The camera the run assumed (at the processing size; `--camera` takes it for the same
+    video, scaled): a guess can be looked at, refined or compared with a calibration.
+    Where it came from is in summary.json."""
+    write_camera(path, camera)
+    return path
