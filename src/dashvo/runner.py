@@ -33,10 +33,6 @@ from dashvo.trajectory.integrate import PoseRecord
 if TYPE_CHECKING:  # scipy.spatial, loaded only with --imu auto
     from dashvo.telemetry.imu_prior import RotationPrior
 
-# a lens whose mode the recording does not name is taken as a fisheye above this diagonal
-# field of view (deg): no pinhole lens of an action or dash camera reaches it
-FISHEYE_FROM_DEG = 120.0
-
 
 @dataclass
 class PipelineResult:
@@ -113,20 +109,11 @@ def resolve_camera(source: FrameSource, camera_file: str | os.PathLike | None,
     settings = read_gopro_settings(path) if path is not None and os.path.isfile(path) else None
     if settings is None:
         return guess
-    if settings.diagonal_fov_deg is not None:
-        fisheye = settings.lens.fisheye if settings.lens is not None \
-            else settings.diagonal_fov_deg > FISHEYE_FROM_DEG
-        kind = "equidistant fisheye" if fisheye else "pinhole"
-        if settings.lens is not None and settings.lens.stretched:
-            kind += "; this mode stretches the sides, which no lens model here follows"
-        return CameraModel.from_diagonal_fov(
-            source.width, source.height, settings.diagonal_fov_deg, fisheye,
-            f"guess from the recording's lens settings: {settings.describe()} ({kind})")
-    if settings.lens is not None and settings.lens.fisheye:  # HERO7 and before: no ZFOV
-        return replace(guess, source=f"{guess.source} (the recording names a "
-                       f"{settings.describe()} but no field of view: far from a pinhole's; "
-                       "a camera file from `dashvo calibrate --model fisheye` fits it)")
-    return guess
+    lens = settings.camera(source.width, source.height)
+    if lens is not None:
+        return lens
+    missing = settings.missing_fov_note()
+    return replace(guess, source=f"{guess.source} ({missing})") if missing else guess
 
 
 def _process_frames(source: FrameSource, vo: VisualOdometry,

@@ -245,10 +245,8 @@ class RoadFlow:
         where the warp's homography of pixels puts the point (its patch moved with it), which
         the point's exact prediction is only near."""
         assert self._warp is not None
-        q = np.c_[self.pts, np.ones(len(self.pts))] @ self._warp.T
-        with np.errstate(divide="ignore", invalid="ignore"):
-            at = q[:, :2] / q[:, 2:3]
-        return at, np.isfinite(at).all(axis=1) & (q[:, 2] > 0)
+        at = _moved(self._warp, self.pts)
+        return at, np.isfinite(at).all(axis=1)
 
     def _warped(self, prev: np.ndarray, off: np.ndarray) -> np.ndarray:
         """The frame before (its part at `off`), moved as the road is predicted to move: each
@@ -290,11 +288,9 @@ class RoadFlow:
     def _through(self, H: np.ndarray, pts: np.ndarray) -> np.ndarray:
         """(N, 2) px: the pixels `pts` (N, 2) moved by the ideal pixels' homography `H`,
         through the lens when there is one; NaN where the move leaves the camera's front."""
-        ideal = pts if self.lens is None else self.lens.undistort_points(pts)
-        q = np.c_[ideal, np.ones(len(ideal))] @ H.T
-        with np.errstate(divide="ignore", invalid="ignore"):
-            g = np.where(q[:, 2:3] > 0, q[:, :2] / q[:, 2:3], np.nan)
-        return g if self.lens is None else self.lens.distort_points(g)
+        if self.lens is None:
+            return _moved(H, pts)
+        return self.lens.distort_points(_moved(H, self.lens.undistort_points(pts)))
 
     def _seed(self, image: np.ndarray, time: float) -> None:
         self._seed_pending = False
@@ -334,6 +330,14 @@ class RoadFlow:
         kk = min(k, len(self.pts))
         nearest = np.argpartition(d2, kk - 1, axis=1)[:, :kk]
         return np.median(self.vel[nearest], axis=1)
+
+
+def _moved(H: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """(N, 2): the points `pts` (N, 2) moved by the homography `H` (3, 3); NaN where the
+    move takes a point behind the camera."""
+    q = np.c_[pts, np.ones(len(pts))] @ H.T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(q[:, 2:3] > 0, q[:, :2] / q[:, 2:3], np.nan)
 
 
 def structure_tensors(image: np.ndarray, pts: np.ndarray, half: int = 4) -> np.ndarray:

@@ -18,10 +18,14 @@ from dataclasses import dataclass
 from enum import Enum
 from typing import BinaryIO
 
+from dashvo.camera.model import CameraModel
 from dashvo.errors import FormatError
 from dashvo.telemetry import klv
 
 MAX_SETTINGS_BYTES = 1 << 20  # the GPMF box holds kilobytes; more is not a GoPro's
+# a lens whose mode the recording does not name is taken as a fisheye above this diagonal
+# field of view (deg): no pinhole lens of an action or dash camera reaches it
+FISHEYE_FROM_DEG = 120.0
 
 
 class LensMode(Enum):
@@ -64,6 +68,29 @@ class GoProSettings:
         fov = f", {self.diagonal_fov_deg:.1f} deg diagonal" \
             if self.diagonal_fov_deg is not None else ""
         return f"{self.model or 'GoPro'}, {lens} lens{fov}"
+
+    def camera(self, width: int, height: int) -> CameraModel | None:
+        """The camera guessed from the lens for frames of `width` x `height` (as shown): an
+        equidistant fisheye for the wide modes, a pinhole for the dewarped ones; None
+        without a recorded field of view."""
+        if self.diagonal_fov_deg is None:
+            return None
+        fisheye = self.lens.fisheye if self.lens is not None \
+            else self.diagonal_fov_deg > FISHEYE_FROM_DEG
+        kind = "equidistant fisheye" if fisheye else "pinhole"
+        if self.lens is not None and self.lens.stretched:
+            kind += "; this mode stretches the sides, which no lens model here follows"
+        return CameraModel.from_diagonal_fov(
+            width, height, self.diagonal_fov_deg, fisheye,
+            f"guess from the recording's lens settings: {self.describe()} ({kind})")
+
+    def missing_fov_note(self) -> str | None:
+        """What to say of a wide lens the recording names without its field of view (HERO7
+        and before), whose frames are then guessed as a pinhole's; None otherwise."""
+        if self.diagonal_fov_deg is not None or self.lens is None or not self.lens.fisheye:
+            return None
+        return (f"the recording names a {self.describe()} but no field of view: far from a "
+                "pinhole's; a camera file from `dashvo calibrate --model fisheye` fits it")
 
 
 def read_gopro_settings(path: str | os.PathLike) -> GoProSettings | None:
