@@ -114,6 +114,7 @@ def test_a_run_of_gopro_footage_takes_the_camera_from_its_lens(tmp_path, data_di
     again = _run_camera(tmp_path / "again", data_dir / MAX, "--camera",
                         str(tmp_path / "out" / "camera.yaml"))
     assert again["fx"] == pytest.approx(cam["fx"]) and again["model"] == "fisheye"
+    assert again["source"].endswith("camera.yaml") and not again["is_guess"]
     assert ((tmp_path / "again" / "out" / "trajectory.tum").read_bytes()
             == (tmp_path / "out" / "trajectory.tum").read_bytes())
 
