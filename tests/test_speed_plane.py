@@ -10,6 +10,7 @@ import pytest
 from dashvo.camera.model import CameraModel
 from dashvo.speed.config import SpeedConfig
 from dashvo.speed.plane import (
+    LowerSurface,
     corridor_mask,
     ground_normal,
     normal_angles,
@@ -89,6 +90,70 @@ def test_points_off_the_road_do_not_move_the_length():
     assert est.mask[:60].mean() > 0.8 and est.mask[60:].mean() < 0.3
     per_point = point_lengths(X1, X2, R, t, n, h)
     assert abs(np.median(per_point) / lam - 1) > abs(est.length / lam - 1)
+
+
+def _path_between_bushes(rng, lam, road=40, bushes=70, bush_height=0.55, noise_px=0.3):
+    """A footpath's points (1 m either side of the centre line) and points on leaves beside
+    it (1.2-3 m out, `bush_height` m up), 3-12 m ahead of a camera 1.65 m above the path:
+    normalised images in both cameras (N, 3), the motion and the plane."""
+    n, h = ground_normal(math.radians(1.0)), 1.65
+    R, t = _motion()
+    lateral = np.r_[rng.uniform(-1.0, 1.0, road),
+                    rng.choice([-1.0, 1.0], bushes) * rng.uniform(1.2, 3.0, bushes)]
+    X = np.c_[lateral, np.zeros(road + bushes), rng.uniform(3.0, 12.0, road + bushes)]
+    height = np.r_[np.zeros(road), np.full(bushes, bush_height)]
+    X[:, 1] = (h - height - n[0] * X[:, 0] - n[2] * X[:, 2]) / n[1]
+    X2 = X @ R.T + lam * t
+    x1, x2 = X / X[:, 2:3], X2 / X2[:, 2:3]
+    x1[:, :2] += rng.normal(0, noise_px / F, (len(X), 2))
+    x2[:, :2] += rng.normal(0, noise_px / F, (len(X), 2))
+    return x1, x2, R, t, n, h
+
+
+def test_a_path_between_taller_bushes_reads_the_path():
+    """Leaves 0.55 m up beside a footpath, more of them than the path's points: read through
+    the road's plane they say a length 1.5 times too long, and have the best MSAC score; the
+    path's points, left out by it, say the true one, and win with `LowerSurface`."""
+    rng = np.random.default_rng(3)
+    lam = 0.3
+    x1, x2, R, t, n, h = _path_between_bushes(rng, lam)
+    plain = robust_length(x1, x2, R, t, n, h, F)
+    assert plain.length == pytest.approx(lam * h / (h - 0.55), rel=0.03)
+    est = robust_length(x1, x2, R, t, n, h, F, lower=LowerSurface())
+    assert est.length == pytest.approx(lam, rel=0.01)
+    assert est.mask[:40].mean() > 0.8 and est.mask[40:].mean() < 0.2
+
+
+def test_a_lower_surface_needs_its_own_points():
+    """Fewer path points than a length needs (4 against 70 leaves), or one surface's spread
+    of lengths: the best length stays; 8 path points are enough."""
+    rng = np.random.default_rng(4)
+    lam = 0.3
+    x1, x2, R, t, n, h = _path_between_bushes(rng, lam, road=4)
+    est = robust_length(x1, x2, R, t, n, h, F, min_inliers=5, lower=LowerSurface())
+    assert est.length == pytest.approx(lam * h / (h - 0.55), rel=0.03)
+    x1, x2, R, t, n, h = _path_between_bushes(rng, lam, road=8)
+    est = robust_length(x1, x2, R, t, n, h, F, min_inliers=5, lower=LowerSurface())
+    assert est.length == pytest.approx(lam, rel=0.05)  # 8 points at 0.3 px: the path, not 1.5x
+    x1, x2 = _scene(rng, n, h, R, t, lam, count=80, noise_px=1.0)
+    one = robust_length(x1, x2, R, t, n, h, F)
+    assert robust_length(x1, x2, R, t, n, h, F, lower=LowerSurface()).length == one.length
+
+
+def test_points_that_move_with_the_camera_are_no_lower_surface():
+    """A car ahead driving at 90 % of our speed reads a tenth of the length: below
+    `LowerSurface.min_ratio`, it is not taken for the road (it would be without the bound)."""
+    rng = np.random.default_rng(5)
+    n, h, lam = ground_normal(math.radians(1.0)), 1.65, 0.3
+    R, t = _motion()
+    r1, r2 = _scene(rng, n, h, R, t, lam, count=60, noise_px=0.3)
+    c1, c2 = _scene(rng, n, h, R, t, 0.1 * lam, count=50, noise_px=0.3)
+    x1, x2 = np.vstack([r1, c1]), np.vstack([r2, c2])
+    assert robust_length(x1, x2, R, t, n, h, F).length == pytest.approx(lam, rel=0.02)
+    est = robust_length(x1, x2, R, t, n, h, F, lower=LowerSurface())
+    assert est.length == pytest.approx(lam, rel=0.02)
+    unbounded = robust_length(x1, x2, R, t, n, h, F, lower=LowerSurface(min_ratio=0.0))
+    assert unbounded.length < 0.2 * lam
 
 
 def test_point_motions_split_the_window_evenly():

@@ -110,6 +110,11 @@ class PlaneScaleConfig:
     # this, where there are min_inliers of them (far road and a still hood fit a length of
     # zero as well as the true one)
     hypothesis_motion_px: float = 1.0
+    # Nothing lies below the road: where min_inliers points that the best length leaves out
+    # agree on a shorter one, 0.5-0.9 of it, and its least squares stay there (a lower
+    # surface: a footpath between textured bushes), the shorter one is taken
+    # (`plane.LowerSurface`).
+    lower_surface: bool = True
     # A window's length: "direction" = along the essential matrix's direction of travel;
     # "translation" = the whole translation fitted to the road points given the window's
     # rotation; "auto" = along the direction of travel, unless the road's own translation

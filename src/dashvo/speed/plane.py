@@ -258,7 +258,8 @@ def robust_length(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, t: np.ndarray,
                   max_length: float = math.inf, min_inliers: int = 3,
                   allow_reverse: bool = False,
                   motions: PointMotions | None = None,
-                  hypotheses: np.ndarray | None = None) -> PlaneLength:
+                  hypotheses: np.ndarray | None = None,
+                  lower: LowerSurface | None = None) -> PlaneLength:
     """The window's length over all road candidates: MSAC over the per-point lengths (each
     a hypothesis; cost = sum of squared pixel residuals capped at the threshold; with
     `hypotheses` (N,) bool only those points choose the length, the others join its fit), then
@@ -267,7 +268,9 @@ def robust_length(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, t: np.ndarray,
     whose image motion is largest per metre, weigh the most. A hypothesis needs at least
     `min_inliers` points within the threshold. `threshold_px` may be one per point (N,): the
     tracking error allowed grows with how far a point moved; residuals count in units of it.
-    `motions`: each point's share of the window's motion (see the module's docstring)."""
+    `motions`: each point's share of the window's motion (see the module's docstring).
+    `lower`: where points the best length leaves out agree on a shorter one, a lower
+    surface, the shorter one wins (see `LowerSurface`)."""
     N = len(x1)
     if N < min_inliers:
         return no_length(N)
@@ -277,27 +280,17 @@ def robust_length(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, t: np.ndarray,
     tz = np.broadcast_to(t[..., 2], (N,))
     a, b = _length_equations(P, x2, t)
     lo = -max_length if allow_reverse else 0.0
-    start = _msac_length(P, x2, t, a, b, f, thr, lo, max_length, min_inliers, hypotheses)
-    if start is None:
+    found = _msac_length(P, x2, t, a, b, f, thr, lo, max_length, min_inliers, hypotheses,
+                         lower)
+    if found is None:
         return no_length(N)
-    lam = start
-    for _ in range(6):
-        res = _residuals(P, x2, t, lam, f) / thr
-        use = np.isfinite(res) & (res < _TUKEY_C)
-        if use.sum() < min_inliers:
-            return no_length(N)
-        w = (1.0 - (res[use] / _TUKEY_C) ** 2) ** 2 / thr[use] ** 2
-        # pixel residual of point j ~ f (a_j lam - b_j) / Z2_j: divide the rows by Z2
-        z2 = P[use, 2] + lam * tz[use]
-        aw = a[use] / z2[:, None]
-        bw = b[use] / z2[:, None]
-        new = float((w[:, None] * aw * bw).sum() / (w[:, None] * aw * aw).sum())
-        if not math.isfinite(new):
-            return no_length(N)
-        done = abs(new - lam) < 1e-6 * max(abs(lam), 1e-9)
-        lam = new
-        if done:
-            break
+    best, start = found
+    lam = _refined_length(P, x2, t, a, b, f, thr, start, min_inliers)
+    if lower is not None and start != best and (lam is None or not lower.holds(lam, best)):
+        # the least squares left the lower surface's ratios: it was not one
+        lam = _refined_length(P, x2, t, a, b, f, thr, best, min_inliers)
+    if lam is None:
+        return no_length(N)
     if not (lo < lam < max_length):
         return no_length(N)
     res_px = _residuals(P, x2, t, lam, f)
@@ -316,17 +309,46 @@ def robust_length(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, t: np.ndarray,
     return PlaneLength(lam, math.sqrt(var / info), k, N, rms, inl)
 
 
+def _refined_length(P: np.ndarray, x2: np.ndarray, t: np.ndarray, a: np.ndarray,
+                    b: np.ndarray, f: float, thr: np.ndarray, lam: float,
+                    min_inliers: int) -> float | None:
+    """`robust_length`'s Tukey-weighted least squares on the pixel error from `lam`; None
+    where fewer than `min_inliers` points stay in reach or the fit breaks down."""
+    tz = np.broadcast_to(t[..., 2], (len(P),))
+    for _ in range(6):
+        res = _residuals(P, x2, t, lam, f) / thr
+        use = np.isfinite(res) & (res < _TUKEY_C)
+        if use.sum() < min_inliers:
+            return None
+        w = (1.0 - (res[use] / _TUKEY_C) ** 2) ** 2 / thr[use] ** 2
+        # pixel residual of point j ~ f (a_j lam - b_j) / Z2_j: divide the rows by Z2
+        z2 = P[use, 2] + lam * tz[use]
+        aw = a[use] / z2[:, None]
+        bw = b[use] / z2[:, None]
+        new = float((w[:, None] * aw * bw).sum() / (w[:, None] * aw * aw).sum())
+        if not math.isfinite(new):
+            return None
+        done = abs(new - lam) < 1e-6 * max(abs(lam), 1e-9)
+        lam = new
+        if done:
+            break
+    return lam
+
+
 def _msac_length(P: np.ndarray, x2: np.ndarray, t: np.ndarray, a: np.ndarray, b: np.ndarray,
                  f: float, thr: np.ndarray, lo: float, hi: float, min_inliers: int,
-                 hypotheses: np.ndarray | None) -> float | None:
+                 hypotheses: np.ndarray | None,
+                 lower: LowerSurface | None = None) -> tuple[float, float] | None:
     """`robust_length`'s first guess: the per-point length in (`lo`, `hi`) with the least
     capped cost over the points `hypotheses` (all when None), if `min_inliers` of them agree
-    with it."""
+    with it, and the length to start from: that one, or with `lower` the shorter length of
+    a lower surface where its points say there is one."""
     lam_i = _per_point_lengths(a, b)
     tried = np.isfinite(lam_i) & (lam_i > lo) & (lam_i < hi)
     if hypotheses is not None:
         tried &= hypotheses
     cands = lam_i[tried]
+    scored = lam_i if hypotheses is None else lam_i[hypotheses]
     if len(cands) == 0:
         return None
     if len(cands) > _CANDIDATES:
@@ -339,7 +361,45 @@ def _msac_length(P: np.ndarray, x2: np.ndarray, t: np.ndarray, a: np.ndarray, b:
     best = int(np.argmin((np.minimum(r, 1.0) ** 2).sum(axis=1)))
     if int((r[best] < 1.0).sum()) < min_inliers:
         return None
-    return float(cands[best])
+    start = best if lower is None else lower.choose(cands, r < 1.0, scored, best, min_inliers)
+    return float(cands[best]), float(cands[start])
+
+
+@dataclass(frozen=True)
+class LowerSurface:
+    """Nothing the camera sees lies below the road. Points on a surface above it, read
+    through the road's plane, give a longer length than the road's own points (by h / (h -
+    their height)); where they outnumber the road's (the leaves beside a narrow path, which
+    are textured where the path is smooth), the best length is theirs. So where
+    `min_inliers` of the points that the best length leaves out agree on a shorter length,
+    between `min_ratio` and `max_ratio` of it, the least squares start from the shorter one,
+    and it is taken if they stay within those ratios (`holds`): it needs the points any
+    length needs, not a share of the best one's. `max_ratio`: the two must be
+    different surfaces, not one length's spread; `min_ratio`: points that read much shorter
+    move with the camera (its own shadow, a car ahead at nearly its speed), not below it."""
+
+    min_ratio: float = 0.5
+    max_ratio: float = 0.9
+
+    def choose(self, cands: np.ndarray, agree: np.ndarray, own: np.ndarray, best: int,
+               min_inliers: int) -> int:
+        """The index among `cands` (K,) to take, given which points agree with each
+        (`agree` (K, N) bool), the points' own lengths (`own` (N,)) and the best one's index:
+        the candidate in the ratios with the most points that the best one leaves out and
+        whose own lengths are in the ratios too, if there are `min_inliers` of them. (A
+        point that moved little agrees with any short length; it must also say one.)"""
+        if not cands[best] > 0:
+            return best
+        ratio = cands / cands[best]
+        says = (own >= self.min_ratio * cands[best]) & (own <= self.max_ratio * cands[best])
+        extra = (agree & ~agree[best] & says).sum(axis=1)
+        extra[(ratio < self.min_ratio) | (ratio > self.max_ratio)] = 0
+        k = int(np.argmax(extra))
+        return k if extra[k] >= min_inliers else best
+
+    def holds(self, length: float, best: float) -> bool:
+        """Whether `length` is in the ratios of a lower surface below `best`."""
+        return self.min_ratio * best <= length <= self.max_ratio * best
 
 
 def normal_information(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, T: np.ndarray,

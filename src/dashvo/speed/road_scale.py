@@ -32,6 +32,7 @@ from dashvo.speed.config import SpeedConfig, resolve_height
 from dashvo.speed.fusion import FusedSpeed, SmoothedSpeeds, SpeedFilter
 from dashvo.speed.normal_filter import GroundNormalFilter
 from dashvo.speed.plane import (
+    LowerSurface,
     PlaneLength,
     PlaneTranslation,
     PointMotions,
@@ -99,6 +100,7 @@ class RoadPlaneScale:
                              warp=p.lk_warp, partial=p.partial_tracks,
                              retry=p.lk_retry == "on", lens=camera) \
             if p.road_flow else None
+        self._lower = LowerSurface() if p.lower_surface else None
         fz = cfg.fusion
         self.speed_filter = SpeedFilter(fz.accel_noise * self.h, fz.gate, fz.reset_after,
                                         cfg.allow_reverse)
@@ -208,7 +210,7 @@ class RoadPlaneScale:
         est: PlaneLength | PlaneTranslation
         est = robust_length(x1m, x2m, R, t, n, self.h, self.f, thr,
                             min_inliers=p.min_inliers, allow_reverse=self.cfg.allow_reverse,
-                            motions=fm, hypotheses=hyp_or_all) \
+                            motions=fm, hypotheses=hyp_or_all, lower=self._lower) \
             if known else no_length(len(x1m))
         length, sigma0, T, free = est.length, est.sigma, est.length * t, t
         if not by_direction or p.length == "auto":
@@ -424,7 +426,7 @@ class RoadPlaneScale:
             trial = robust_length(x1, x2, R, t, n_new, self.h, self.f, thr,
                                   min_inliers=self.pcfg.min_inliers,
                                   allow_reverse=self.cfg.allow_reverse, motions=motions,
-                                  hypotheses=hypotheses)
+                                  hypotheses=hypotheses, lower=self._lower)
             if not trial.ok:
                 break
             best, n_used = trial, n_new
