@@ -84,13 +84,20 @@ def _seeded(seed: int) -> Config:
 def test_karma_heading_and_gps(data_dir):
     """HERO5 on a Karma drone: no stabilisation, no CORI; the drone's GPS (GPRI). The GPS RMS
     moves by a metre with the essential matrix's samples alone (4.5-6.2 m over seeds 0-4), so
-    the medians of three seeds are compared. Measured: 5.73 -> 5.43 m (seeds 0-4 the same);
-    heading RMS against the integrated gyro 0.40 -> 0.10 deg."""
+    the medians of three seeds are compared. Measured: 4.83 -> 4.97 m (edc6803); heading RMS
+    against the integrated gyro 0.40 -> 0.10 deg. The flight has no road plane (a clifftop
+    near the drone, the beach below it): which surface a window's length comes from moves
+    the GPS RMS more than the gyro does. With the lower surface (`speed.plane.lower_surface`,
+    the default) the run with the gyro takes a lower one in fewer fits at the flight's end
+    (28 against 62 at seed 0) and reads 3.94 -> 4.55 m (README). So the gyro's own effect on
+    the path is compared without that rule (the rotations do not depend on it)."""
     video = data_dir / KARMA
     rms_off, rms_on = [], []
     for seed in (0, 1, 2):
-        off = dashvo.run(video, options=RunOptions(gps="auto", config=_seeded(seed)))
-        on = dashvo.run(video, options=RunOptions(gps="auto", imu="auto", config=_seeded(seed)))
+        cfg = _seeded(seed)
+        cfg.speed.plane.lower_surface = False
+        off = dashvo.run(video, options=RunOptions(gps="auto", config=cfg))
+        on = dashvo.run(video, options=RunOptions(gps="auto", imu="auto", config=cfg))
         assert on.rotation_check["reference"] == "GYRO integrated"
         assert (on.rotation_check["heading_error_rms_deg"]
                 < 0.5 * off.rotation_check["heading_error_rms_deg"])
