@@ -38,5 +38,7 @@ def test_the_path_below_the_leaves_sets_the_scale(data_dir):
                 for seed in (0, 1, 2)]
         rms[lower] = float(np.median([r.gps.rms_m for r in runs]))
         corr[lower] = float(np.median([r.gps.figure("speed_corr") for r in runs]))
+        taken = [r.summary()["speed"]["lower_surface_windows"] for r in runs]
+        assert all(k > 0 for k in taken) if lower else not any(taken), taken
     assert rms[True] < 0.8 * rms[False], rms
     assert corr[True] > corr[False] + 0.15, corr

@@ -122,6 +122,7 @@ def test_a_path_between_taller_bushes_reads_the_path():
     est = robust_length(x1, x2, R, t, n, h, F, lower=LowerSurface())
     assert est.length == pytest.approx(lam, rel=0.01)
     assert est.mask[:40].mean() > 0.8 and est.mask[40:].mean() < 0.2
+    assert est.lower and not plain.lower
 
 
 def test_a_lower_surface_needs_its_own_points():

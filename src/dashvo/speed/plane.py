@@ -235,7 +235,8 @@ def _projection_distances(P: np.ndarray, x2: np.ndarray, T: np.ndarray, f: float
 class PlaneLength:
     """One window's length from its road points: `length` (unit of `h`), its standard error
     `sigma`, the points that agree with it (`inliers` of `points`), and their RMS residual
-    (px). `length` is NaN when there was nothing to measure."""
+    (px); `lower` whether it is a lower surface's (`LowerSurface`) rather than the best
+    MSAC length. `length` is NaN when there was nothing to measure."""
 
     length: float
     sigma: float
@@ -243,6 +244,7 @@ class PlaneLength:
     points: int
     rms_px: float
     mask: np.ndarray  # (N,) bool, the inliers
+    lower: bool = False
 
     @property
     def ok(self) -> bool:
@@ -286,9 +288,11 @@ def robust_length(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, t: np.ndarray,
         return no_length(N)
     best, start = found
     lam = _refined_length(P, x2, t, a, b, f, thr, start, min_inliers)
-    if lower is not None and start != best and (lam is None or not lower.holds(lam, best)):
-        # the least squares left the lower surface's ratios: it was not one
-        lam = _refined_length(P, x2, t, a, b, f, thr, best, min_inliers)
+    took_lower = False
+    if lower is not None and start != best:
+        took_lower = lam is not None and lower.holds(lam, best)
+        if not took_lower:  # the least squares left the lower surface's ratios: not one
+            lam = _refined_length(P, x2, t, a, b, f, thr, best, min_inliers)
     if lam is None:
         return no_length(N)
     if not (lo < lam < max_length):
@@ -306,7 +310,7 @@ def robust_length(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, t: np.ndarray,
     # residual variance with at least a quarter threshold of noise: a perfect fit of three
     # points must not claim a perfect length
     var = max(float(np.mean(res[inl] ** 2)), 0.0625) * k / max(k - 1, 1)
-    return PlaneLength(lam, math.sqrt(var / info), k, N, rms, inl)
+    return PlaneLength(lam, math.sqrt(var / info), k, N, rms, inl, took_lower)
 
 
 def _refined_length(P: np.ndarray, x2: np.ndarray, t: np.ndarray, a: np.ndarray,

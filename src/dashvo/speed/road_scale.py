@@ -267,7 +267,8 @@ class RoadPlaneScale:
                            pitch_deg, roll_deg, est.rms_px, motion=(R, T, n),
                            normal_obs=normal_obs,
                            still_xy=still_xy, moving_xy=moving_xy, direction=c,
-                           held_xy=held[0], held_since=held[1])
+                           held_xy=held[0], held_since=held[1],
+                           lower_surface=isinstance(est, PlaneLength) and est.lower)
 
     def accept(self, w: WindowScale, prior: WindowPrior) -> FusedSpeed:
         """Take a measured window, in window order: update the road normal, the speed and the
@@ -356,6 +357,8 @@ class RoadPlaneScale:
             "median_road_points": float(np.median([w.points for w in self.windows]))
             if self.windows else 0.0,
             "median_inliers": float(np.median([w.inliers for w in ok])) if ok else 0.0,
+            # windows whose length is a lower surface's than the best fit's (plane.LowerSurface)
+            "lower_surface_windows": sum(w.lower_surface for w in ok),
             "still_cells": int(self.still.cells().sum()),
         }
         if ok:

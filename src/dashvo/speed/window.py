@@ -82,6 +82,7 @@ class WindowScale:
     motion: tuple | None = None  # (R, T, n): camera 1 -> 2 as X2 = R X1 + T, road normal
     speed: float = math.nan  # fused, causal (set by accept)
     fused_sigma: float = math.nan
+    lower_surface: bool = False  # the length is a lower surface's (plane.LowerSurface)
 
     @property
     def duration(self) -> float:
