@@ -1,7 +1,7 @@
 """Accuracy of dashvo on every real drive in DASHVO_DATA, beside a classic peer: one table.
 
     DASHVO_DATA=../shared/data python bench/accuracy.py
-        [--drives snippet_a seq00_200 raw_0005 gopro dashcam] [--seeds 0 1 2] [--no-peer]
+        [--drives snippet_a seq00_200 raw_0005 gopro karma dashcam] [--seeds 0 1 2] [--no-peer]
         [--dashvo-arg=--config=x.toml ...] [--json FILE] [--jobs N] [--work DIR]
         [--every K | --shown-at FPS]
 
@@ -21,12 +21,15 @@ Runs per drive:
   against its GPS5 track, the heading against the camera's own orientation, the visual speed
   against the GPS speed (README).
   `gopro_imu` is the same two runs with `--imu auto` (the gyro turns the trajectory).
+- Karma `gopro/karma.mp4` (HERO5 on a drone along a coastal cliff; no lens settings: the 70
+  deg guess; no road plane): the same figures, the heading against the integrated gyro (the
+  HERO5 writes no CORI); `karma_imu` with `--imu auto`.
 - dashcam `dashcam/solidWhiteRight.mp4`: no ground truth; the median metric speed at the
   assumed camera height DASHCAM_HEIGHT_M, beside the speed the lane dashes pass at
   (`dashvo.evaluation.lane_dashes`, the US federal 40 ft period: an independent reference
   that needs no camera model; California's 48 ft would make it 20 % higher).
 The peer (`bench/peer.py`, mono-vo's method without ground-truth scale) runs once per
-KITTI drive and on the GoPro clip (with the same camera as dashvo's run); it is deterministic.
+KITTI drive and on the GoPro clips (with the same camera as dashvo's run); it is deterministic.
 
 `--seeds` runs every dashvo run once per seed, with `speed.seed` and `motion.seed` (the
 samples of the essential matrix's robust fit) set by a temporary TOML (merged with a
@@ -202,6 +205,8 @@ DRIVES = (
     Drive("raw_0005", "kitti/raw_0005", "kitti", speed_ref="oxts"),
     Drive("gopro", "gopro/max-heromode.mp4", "gopro"),
     Drive("gopro_imu", "gopro/max-heromode.mp4", "gopro", args=("--imu", "auto")),
+    Drive("karma", "gopro/karma.mp4", "gopro"),
+    Drive("karma_imu", "gopro/karma.mp4", "gopro", args=("--imu", "auto")),
     Drive("dashcam", "dashcam/solidWhiteRight.mp4", "dashcam"),
 )
 
@@ -247,10 +252,11 @@ COLUMNS = (
            "metric run: Pearson r of the smoothed speed vs reference speed"),
     Column("gps_rms_m", "GPS_m", "{:.3f}",
            "GoPro (--gps auto, the camera from the lens settings): path RMS vs GPS5 after 2D "
-           "similarity (m)"),
+           "similarity (m; karma: its GPS, 70 deg guessed)"),
     Column("imu_heading_rms_deg", "IMUyaw", "{:.2f}",
            "GoPro path run: heading RMS against the camera's own orientation CORI x IORI "
-           "(deg; with --imu auto partly circular: CORI is GoPro's fusion of the same gyro)"),
+           "(deg; with --imu auto partly circular: CORI is GoPro's fusion of the same gyro; "
+           "karma: against the integrated gyro)"),
     Column("gps_speed_corr", "GPS_r", "{:.2f}",
            "GoPro (the same run): Pearson r, visual vs GPS speed"),
     Column("median_speed_mps", "v_med", "{:.1f}",
