@@ -8,7 +8,6 @@ from pathlib import Path
 import numpy as np
 
 from dashvo.camera.io import write_camera
-from dashvo.camera.model import CameraModel
 from dashvo.outputs import write_json
 from dashvo.report.plots import plot_trajectory
 from dashvo.runner import PipelineResult
@@ -23,11 +22,14 @@ def write_run_outputs(result: PipelineResult, out: Path, summary: dict,
     rec = result.records
     times = [r.time for r in rec]
     poses = [r.pose for r in rec]
+    # the camera the run assumed, at the processing size (`--camera` takes it back for the
+    # same video): a guess can be looked at, refined or compared; its source is in summary
+    write_camera(out / "camera.yaml", result.camera)
     files = {
         "tum": write_tum(out / "trajectory.tum", times, poses),
         "kitti": write_kitti(out / "trajectory.kitti", poses),
         "csv": write_trajectory_csv(out / "trajectory.csv", [r.__dict__ for r in rec]),
-        "camera": _write_camera(out / "camera.yaml", result.camera),
+        "camera": out / "camera.yaml",
     }
     lost = np.array([r.state == "lost" for r in rec])
     name = Path(result.source.path).name
@@ -42,10 +44,3 @@ def write_run_outputs(result: PipelineResult, out: Path, summary: dict,
     files["summary"] = write_json(out / "summary.json", summary)
     return files
 
-
-def _write_camera(path: Path, camera: CameraModel) -> Path:
-    """The camera the run assumed (at the processing size; `--camera` takes it for the same
-    video, scaled): a guess can be looked at, refined or compared with a calibration.
-    Where it came from is in summary.json."""
-    write_camera(path, camera)
-    return path

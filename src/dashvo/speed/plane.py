@@ -290,12 +290,10 @@ def robust_length(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, t: np.ndarray,
     lam = _refined_length(P, x2, t, a, b, f, thr, start, min_inliers)
     took_lower = False
     if lower is not None and start != best:
-        took_lower = lam is not None and lower.holds(lam, best)
+        took_lower = lam is not None and bool(lower.holds(lam, best))
         if not took_lower:  # the least squares left the lower surface's ratios: not one
             lam = _refined_length(P, x2, t, a, b, f, thr, best, min_inliers)
-    if lam is None:
-        return no_length(N)
-    if not (lo < lam < max_length):
+    if lam is None or not (lo < lam < max_length):
         return no_length(N)
     res_px = _residuals(P, x2, t, lam, f)
     res = res_px / thr
@@ -394,16 +392,15 @@ class LowerSurface:
         point that moved little agrees with any short length; it must also say one.)"""
         if not cands[best] > 0:
             return best
-        ratio = cands / cands[best]
-        says = (own >= self.min_ratio * cands[best]) & (own <= self.max_ratio * cands[best])
-        extra = (agree & ~agree[best] & says).sum(axis=1)
-        extra[(ratio < self.min_ratio) | (ratio > self.max_ratio)] = 0
+        extra = (agree & ~agree[best] & self.holds(own, cands[best])).sum(axis=1)
+        extra[~self.holds(cands, cands[best])] = 0
         k = int(np.argmax(extra))
         return k if extra[k] >= min_inliers else best
 
-    def holds(self, length: float, best: float) -> bool:
-        """Whether `length` is in the ratios of a lower surface below `best`."""
-        return self.min_ratio * best <= length <= self.max_ratio * best
+    def holds(self, length: float | np.ndarray, best: float) -> np.ndarray:
+        """Whether `length` (a number or an array) is in the ratios of a lower surface below
+        `best`."""
+        return np.asarray((length >= self.min_ratio * best) & (length <= self.max_ratio * best))
 
 
 def normal_information(x1: np.ndarray, x2: np.ndarray, R: np.ndarray, T: np.ndarray,

@@ -51,9 +51,8 @@ class LensMask:
 
     def __call__(self, corners: np.ndarray) -> np.ndarray:
         """(H, W) bool, True where a pixel's ideal position lies inside `corners` (K, 2)."""
-        canvas = np.zeros((int(self.rows), int(self.cols)), np.uint8)
         scaled = (np.asarray(corners, dtype=np.float64) - self.lo) / self.step
-        cv2.fillPoly(canvas, [np.round(scaled).astype(np.int32)], 1)
+        canvas = polygon_mask(int(self.cols), int(self.rows), scaled)
         small = canvas[self.iy, self.ix] & self.seen
         h, w = small.shape
         big = cv2.resize(small.astype(np.uint8), (w * self.step, h * self.step),
