@@ -259,6 +259,12 @@ COLUMNS = (
            "karma: against the integrated gyro)"),
     Column("gps_speed_corr", "GPS_r", "{:.2f}",
            "GoPro (the same run): Pearson r, visual vs GPS speed"),
+    Column("gps_speed_lag_s", "lag_s", "{:+.2f}",
+           "GoPro: the delay (s) at which the GPS speed correlates best with the visual speed "
+           "(positive: the GPS's comes late; n/a: none within 0.5 s)"),
+    Column("gps_speed_corr_at_lag", "GPS_r@lag", "{:.2f}",
+           "GoPro: GPS_r with the GPS speed taken that much earlier (the best of the delays "
+           "searched: not the issue's check, which GPS_r is)"),
     Column("median_speed_mps", "v_med", "{:.1f}",
            f"dashcam (--camera-height {DASHCAM_HEIGHT_M}, assumed): median smoothed speed, m/s"
            " (no ground truth)"),
@@ -275,7 +281,8 @@ VARIANT_COLUMNS = {
     ("kitti", "metric"): ("path_err_pct", "t_err_pct", "path_err_measured_pct",
                           "t_err_measured_pct", "r_err_deg_100m", "ate_se3_m",
                           "speed_med_rel_err_pct", "speed_corr"),
-    ("gopro", "path"): ("gps_rms_m", "imu_heading_rms_deg", "gps_speed_corr"),
+    ("gopro", "path"): ("gps_rms_m", "imu_heading_rms_deg", "gps_speed_corr",
+                        "gps_speed_lag_s", "gps_speed_corr_at_lag"),
     ("dashcam", "metric"): ("median_speed_mps", "lane_dash_mps", "lane_dash_err_pct"),
     ("kitti", "peer"): ("ate_pct", "heading_change_err_deg", "heading_max_err_deg"),
     ("gopro", "peer"): ("gps_rms_m",),
@@ -541,8 +548,9 @@ def _dashvo_metrics(task: Task, out: Path, s: Settings, o: Outcome) -> None:
         m["imu_heading_rms_deg"] = math.nan if rms is None else float(rms)
         m["gps_rms_m"] = _gps_rms(s.data / d.path, est)
         _cross_check(o, "GPS RMS (m)", m["gps_rms_m"], gps.get("rms_m"), tol=1e-3)
-        corr = gps.get("speed_corr")
-        m["gps_speed_corr"] = math.nan if corr is None else float(corr)
+        for key in ("speed_corr", "speed_lag_s", "speed_corr_at_lag"):
+            value = gps.get(key)
+            m["gps_" + key] = math.nan if value is None else float(value)
     elif d.kind == "dashcam":
         samples = read_speed_csv(out / "speed.csv")
         m["median_speed_mps"] = float(np.median([x.smoothed for x in samples]))

@@ -143,6 +143,7 @@ def test_gopro_report_with_gps_opens_in_chromium(data_dir, tmp_path):
     assert "Path against GPS" in text and leaflet[:300] in text  # inlined for the map
     s = json.loads((out / "summary.json").read_text())
     assert "GPS fusion" in text and f"RMS {s['fusion']['gps_residual_m']['rms']:.2f} m" in text
+    assert f"GPS speed delay</th><td>{s['gps']['speed_lag_s']:+.2f} s" in text
     assert "Orientation against the camera's IMU" in text
     assert f"RMS {s['rotation_check']['heading_error_rms_deg']:.3f}°" in text
     assert f"prior {s['imu']['windows']['prior']}" in text

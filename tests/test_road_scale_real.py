@@ -18,6 +18,7 @@ import pytest
 from conftest import load_bench
 
 from dashvo.cli.main import main
+from dashvo.evaluation.speed_lag import speed_lag
 from dashvo.speed.io import read_speed_csv
 from dashvo.trajectory.align import umeyama
 from dashvo.trajectory.poses import yaw_deg
@@ -54,6 +55,22 @@ def test_metric_path_and_speed_against_the_poses(metric, drive):
     assert abs(s["path_length"] / cmp["reference_path_length"] - 1) < 0.03
     assert cmp["smoothed"]["median_relative_error"] < 0.05
     assert s["speed"]["window_flags"].get("ok", 0) >= 0.9 * s["speed"]["windows"]
+
+
+@pytest.mark.parametrize("drive", ["seq00_200", "raw_0005"])
+def test_the_speed_comes_when_the_poses_say(metric, data_dir, drive):
+    """The smoothed speed against the poses' speed over each frame step (at its middle)
+    correlates best within 0.05 s of no delay (-0.02 and 0.00 s measured): the 0.2 s by which
+    the GoPro walk's GPS speed comes late (test_speed_lag.py) is the GPS's."""
+    samples = metric[drive][1]
+    t = np.array([x.time for x in samples])
+    v = np.array([x.smoothed for x in samples])
+    pos = _gt(data_dir, drive)[:, :, 3]
+    times = np.loadtxt(data_dir / "kitti" / drive / "times.txt")[: len(pos)]
+    times -= times[0]
+    step = np.linalg.norm(np.diff(pos, axis=0), axis=1) / np.diff(times)
+    lag = speed_lag(t, v, 0.5 * (times[1:] + times[:-1]), step)
+    assert lag is not None and abs(lag.lag_s) <= 0.05, lag
 
 
 def test_seq00_rigid_ate(metric):

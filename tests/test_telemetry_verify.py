@@ -88,6 +88,8 @@ def test_3d_alignment_and_speed_correlation():
     assert res["rms_m"] < 0.02 and res["scale"] == pytest.approx(0.5, rel=1e-3)
     assert res["speed_corr"] == pytest.approx(1.0, abs=1e-9)
     assert res["speed_factor"] == pytest.approx(4.0, rel=1e-9)
+    assert res["speed_lag_s"] == pytest.approx(0.0, abs=1e-9)  # the GPS's speed, not late
+    assert res["speed_corr_at_lag"] == pytest.approx(1.0, abs=1e-9)
 
 
 def test_no_time_overlap_is_a_clear_error():

@@ -15,6 +15,7 @@ import numpy as np
 
 from dashvo.errors import InputError
 from dashvo.evaluation.association import interpolate_at, interpolation_mask
+from dashvo.evaluation.speed_lag import speed_lag
 from dashvo.evaluation.stats import error_stats, spread
 from dashvo.telemetry.gps import GpsTrack, track_enu
 from dashvo.trajectory.align import Alignment, umeyama
@@ -25,7 +26,7 @@ MIN_GPS_SPREAD_M = 0.5  # below this the GPS track is noise around one place (ca
 SUMMARY_KEYS = ("align", "n_associated", "n_vo", "n_gps", "rms_m", "max_m", "mean_m", "final_m",
                 "scale", "rotation_deg", "camera_azimuth_deg", "vo_path_length",
                 "gps_path_length_m", "path_length_ratio", "speed_corr", "speed_factor", "n_speed",
-                "speed_source")
+                "speed_source", "speed_lag_s", "speed_corr_at_lag")
 
 
 def vo_ground(positions: np.ndarray, align: str = "2d") -> np.ndarray:
@@ -146,8 +147,10 @@ def verification_summary(result: dict) -> dict:
 
 
 def _speed_check(t: np.ndarray, vis: np.ndarray | None, g: GpsTrack, enu: np.ndarray) -> dict:
-    """Pearson correlation of visual speed with GPS speed, and the factor gps ~ k * visual."""
-    out: dict = {"speed_corr": None, "speed_factor": None, "n_speed": 0, "speed_source": None}
+    """Pearson correlation of visual speed with GPS speed, and the factor gps ~ k * visual;
+    the GPS speed's delay (`speed_lag`) and the correlation once it is taken off."""
+    out: dict = {"speed_corr": None, "speed_factor": None, "n_speed": 0, "speed_source": None,
+                 "speed_lag_s": None, "speed_corr_at_lag": None}
     if vis is None:
         return out
     if g.speed2d is not None and np.any(np.isfinite(g.speed2d)):
@@ -167,6 +170,14 @@ def _speed_check(t: np.ndarray, vis: np.ndarray | None, g: GpsTrack, enu: np.nda
         out["speed_corr"] = float(np.corrcoef(vis[m], gps_speed[m])[0, 1])
     if m.sum() >= 1 and np.dot(vis[m], vis[m]) > 0:
         out["speed_factor"] = float(np.dot(vis[m], gps_speed[m]) / np.dot(vis[m], vis[m]))
+    lag = speed_lag(t, vis, g.t[ok], gs[ok])
+    if lag is not None:
+        later = t + lag.lag_s
+        m &= (later >= g.t[ok][0]) & (later <= g.t[ok][-1])
+        at_lag = interpolate_at(g.t[ok], gs[ok], later)
+        out["speed_lag_s"] = lag.lag_s
+        if m.sum() >= 3 and np.std(vis[m]) > 0 and np.std(at_lag[m]) > 0:
+            out["speed_corr_at_lag"] = float(np.corrcoef(vis[m], at_lag[m])[0, 1])
     return out
 
 

@@ -211,12 +211,26 @@ def _gps_section(s: dict, data: dict) -> list[str]:
                 ("alignment", f"{_fmt(gps.get('align'))}, scale {_fmt(gps.get('scale'))}"),
                 ("path length ratio", _fmt(gps.get("path_length_ratio"))),
                 ("frames paired", f"{_fmt(gps.get('n_associated'))} of {_fmt(gps.get('n_vo'))}"),
+                *_gps_speed_rows(gps),
             ]) + '<div class="plotbox" id="plot-gps"></div>'
             '<p class="hint" id="map-note">(the OpenStreetMap map appears here when the '
             'browser is online)</p><div id="map"></div>')
     elif gps.get("skipped"):
         parts.append(f"<h2>Path against GPS</h2><p>skipped: {html.escape(gps['skipped'])}</p>")
     return parts
+
+
+def _gps_speed_rows(gps: dict) -> list[tuple[str, str]]:
+    """The visual speed against the GPS's: correlated as stamped, and at the delay of the
+    GPS speed that correlates best (its receiver's filter, the camera's stamp)."""
+    if gps.get("speed_corr") is None:
+        return []
+    rows = [("speed correlation with the GPS's", _fmt(gps.get("speed_corr")))]
+    if gps.get("speed_lag_s") is not None:
+        rows.append(("GPS speed delay",
+                     f"{gps['speed_lag_s']:+.2f} s (correlation there "
+                     f"{_fmt(gps.get('speed_corr_at_lag'))})"))
+    return rows
 
 
 def _orientation_section(s: dict) -> list[str]:
