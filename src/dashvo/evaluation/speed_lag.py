@@ -3,14 +3,15 @@ best.
 
 A GPS receiver's speed is the output of its navigation filter, read out and stored some time
 after the motion it describes; a camera's GPMF track stamps it when stored. On the shared
-GoPro walk the GPS speed correlates best with the visual speed 0.2 s later, in each of seeds
-0-4, while the visual speed follows KITTI's poses with no delay (README). The delay is
+GoPro walk the GPS speed correlates best with the visual speed 0.17-0.18 s later, in each of
+seeds 0-4, while the visual speed follows KITTI's poses within 0.02 s (README). The delay is
 reported beside the correlation at zero delay, which stays the check: the best of many delays
 reads higher than a delay fixed beforehand would.
 """
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -56,12 +57,14 @@ def speed_lag(times: np.ndarray, speed: np.ndarray, ref_times: np.ndarray,
     if len(t) < MIN_SAMPLES or t[-1] - t[0] < MIN_SPAN_S or np.std(v) == 0:
         return None
     lags = np.arange(-round(max_lag_s / step_s), round(max_lag_s / step_s) + 1) * step_s
-    ref = np.interp(t[None, :] + lags[:, None], rt, rv)  # (L, N): the reference at each delay
     vc = v - v.mean()
-    rc = ref - ref.mean(axis=1, keepdims=True)
-    den = np.sqrt((rc * rc).sum(axis=1) * (vc @ vc))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        r = np.where(den > 0, rc @ vc / den, np.nan)
+    r = np.full(len(lags), np.nan)
+    for i, lag in enumerate(lags):  # one delay at a time: an hour's speeds stay one array
+        rc = np.interp(t + lag, rt, rv)
+        rc -= rc.mean()
+        den = math.sqrt(float(rc @ rc) * float(vc @ vc))
+        if den > 0:
+            r[i] = float(rc @ vc) / den
     if not np.isfinite(r).any():
         return None
     best = int(np.nanargmax(r))
