@@ -129,12 +129,13 @@ def test_dashvo_report_rebuilds_the_page(kitti_run, tmp_path, capsys):
     assert "summary.json" in capsys.readouterr().err
 
 
-def test_gopro_report_with_gps_opens_in_chromium(data_dir, tmp_path):
+def test_gopro_report_with_gps_opens_in_chromium(data_dir, tmp_path, capsys):
     """The GoPro walk with its GPS, the gyro and the fusion: the page shows each, with the
-    figures of summary.json."""
+    figures of summary.json, and so does the run's own report on the terminal."""
     out = tmp_path / "run"
     assert main(["run", str(data_dir / "gopro/max-heromode.mp4"), "--gps", "auto", "--imu",
-                 "auto", "--fuse", "gps", "--out", str(out), "--quiet"]) == 0
+                 "auto", "--fuse", "gps", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
     page = out / "report.html"
     text = page.read_text()
     from dashvo.report.html import _ASSETS
@@ -144,6 +145,9 @@ def test_gopro_report_with_gps_opens_in_chromium(data_dir, tmp_path):
     s = json.loads((out / "summary.json").read_text())
     assert "GPS fusion" in text and f"RMS {s['fusion']['gps_residual_m']['rms']:.2f} m" in text
     assert f"GPS speed delay</th><td>{s['gps']['speed_lag_s']:+.2f} s" in text
+    assert (f"speed r {s['gps']['speed_corr']:.2f} against the GPS speed "
+            f"({s['gps']['speed_corr_at_lag']:.2f} at its delay of "
+            f"{s['gps']['speed_lag_s']:+.2f} s)") in printed
     assert "Orientation against the camera's IMU" in text
     assert f"RMS {s['rotation_check']['heading_error_rms_deg']:.3f}°" in text
     assert f"prior {s['imu']['windows']['prior']}" in text

@@ -116,6 +116,11 @@ def _report(result: RunResult, out: Path) -> None:
         print(f"vs GPS: RMS {_f(gps.rms_m, 2)} m, max {_f(gps.figure('max_m'), 2)} m, scale "
               f"{_f(gps.figure('scale'))}, path length ratio "
               f"{_f(gps.figure('path_length_ratio'))}")
+        corr, lag = gps.figure("speed_corr"), gps.figure("speed_lag_s")
+        if corr is not None:
+            at_lag = "" if lag is None else \
+                f" ({_f(gps.figure('speed_corr_at_lag'), 2)} at its delay of {lag:+.2f} s)"
+            print(f"  speed r {_f(corr, 2)} against the GPS speed{at_lag}")
     fu = result.fusion
     if fu and fu.get("status") == "fused":
         print(f"fused with GPS: path {_f(fu['path_length_m'], 2)} m, scale "
