@@ -162,23 +162,28 @@ def _speed_check(t: np.ndarray, vis: np.ndarray | None, g: GpsTrack, enu: np.nda
     ok = np.isfinite(gs)
     if ok.sum() < 2:
         return out
-    gps_speed = interpolate_at(g.t[ok], gs[ok], t)
+    gt, gv = g.t[ok], gs[ok]
+    gps_speed = interpolate_at(gt, gv, t)
     m = np.isfinite(vis) & np.isfinite(gps_speed)
     out["n_speed"] = int(m.sum())
     out["speed_source"] = src
-    if m.sum() >= 3 and np.std(vis[m]) > 0 and np.std(gps_speed[m]) > 0:
-        out["speed_corr"] = float(np.corrcoef(vis[m], gps_speed[m])[0, 1])
+    out["speed_corr"] = _pearson(vis[m], gps_speed[m])
     if m.sum() >= 1 and np.dot(vis[m], vis[m]) > 0:
         out["speed_factor"] = float(np.dot(vis[m], gps_speed[m]) / np.dot(vis[m], vis[m]))
-    lag = speed_lag(t, vis, g.t[ok], gs[ok])
+    lag = speed_lag(t, vis, gt, gv)
     if lag is not None:
         later = t + lag.lag_s
-        m &= (later >= g.t[ok][0]) & (later <= g.t[ok][-1])
-        at_lag = interpolate_at(g.t[ok], gs[ok], later)
+        m &= (later >= gt[0]) & (later <= gt[-1])
         out["speed_lag_s"] = lag.lag_s
-        if m.sum() >= 3 and np.std(vis[m]) > 0 and np.std(at_lag[m]) > 0:
-            out["speed_corr_at_lag"] = float(np.corrcoef(vis[m], at_lag[m])[0, 1])
+        out["speed_corr_at_lag"] = _pearson(vis[m], interpolate_at(gt, gv, later[m]))
     return out
+
+
+def _pearson(a: np.ndarray, b: np.ndarray) -> float | None:
+    """Pearson r of two (K,) series; None for fewer than 3 samples or a constant one."""
+    if len(a) < 3 or np.std(a) == 0 or np.std(b) == 0:
+        return None
+    return float(np.corrcoef(a, b)[0, 1])
 
 
 __all__ = ["Alignment", "MIN_GPS_SPREAD_M", "SUMMARY_KEYS", "verification_summary",

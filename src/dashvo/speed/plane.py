@@ -350,14 +350,15 @@ def _msac_length(P: np.ndarray, x2: np.ndarray, t: np.ndarray, a: np.ndarray, b:
     if hypotheses is not None:
         tried &= hypotheses
     cands = lam_i[tried]
-    scored = lam_i if hypotheses is None else lam_i[hypotheses]
     if len(cands) == 0:
         return None
     if len(cands) > _CANDIDATES:
         cands = np.quantile(cands, np.linspace(0.0, 1.0, _CANDIDATES))
+    scored = lam_i  # the scoring points' own lengths
     if hypotheses is not None:  # only they score: their residuals alone
         P, x2, thr = P[hypotheses], x2[hypotheses], thr[hypotheses]
         t = t if t.ndim == 1 else t[hypotheses]
+        scored = lam_i[hypotheses]
     r = _residuals(P, x2, t, cands, f) / thr
     r = np.where(np.isfinite(r), r, np.inf)
     best = int(np.argmin((np.minimum(r, 1.0) ** 2).sum(axis=1)))
