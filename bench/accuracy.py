@@ -745,6 +745,18 @@ def dashvo_revision() -> str:
     return f"dashvo {dashvo.__version__}, {rev} ({DASHVO_SRC})"
 
 
+def numerics_line() -> str:
+    """NumPy's and OpenCV's code paths on this machine (dashvo.numerics): the same code and
+    seed read other figures where they differ."""
+    from dashvo.numerics import numeric_paths
+
+    n = numeric_paths()
+    simd = " ".join(n.numpy_simd) if n.numpy_simd is not None else "unknown"
+    return (f"NumPy {n.numpy} (SIMD {simd or 'baseline only'}), OpenCV {n.opencv} (IPP "
+            f"{n.opencv_ipp or 'off'}); docs/accuracy.md, how far the figures move with the "
+            "machine")
+
+
 def _children_cpu_s() -> float:
     """User + system CPU seconds of the finished child processes (the runs)."""
     import resource
@@ -828,6 +840,7 @@ def main(argv: list[str] | None = None) -> int:
     seed_text = ("config default (speed.seed, motion.seed as configured)" if seeds == [None]
                  else " ".join(str(x) for x in seeds))
     print(f"dashvo accuracy bench: {dashvo_revision()}")
+    print(f"numerics: {numerics_line()}")
     every = f" (every {args.every}-th frame)" if args.every > 1 else ""
     if args.shown_at is not None:
         every = f" (shown at {args.shown_at:g} frames/s, frames repeated)"

@@ -23,6 +23,7 @@ from dashvo.errors import CameraError, TrackingError
 from dashvo.input.frames import FrameSource, upright_axes
 from dashvo.input.sources import open_source
 from dashvo.motion.prior_motion import GyroPriorSession, ImuPriorReport
+from dashvo.numerics import numeric_paths
 from dashvo.pipeline import FrameObserver, Gap, VisualOdometry
 from dashvo.speed.road_scale import RoadPlaneScale
 from dashvo.speed.sample import SpeedSample
@@ -288,4 +289,5 @@ def summary_dict(result: PipelineResult) -> dict:
         ],
         "warnings": result.warnings,
         "config": config_to_dict(result.config),
+        "numerics": numeric_paths().to_dict(),
     } | ({"imu": result.imu.to_dict()} if result.imu is not None else {})
