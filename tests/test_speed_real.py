@@ -182,8 +182,9 @@ def test_dashcam_runs_and_is_steady(dashcam_default):
     assert 12.0 < np.median(sm) < 35.0
 
 
-@pytest.mark.xfail(strict=True, reason="OpenCV 5.1.0.95 / NumPy 2.4.6: KCF measures 195 of the "
-                   "221 frames (88 %); 90 % before (the environment of December 15)")
+@pytest.mark.xfail(strict=False, reason="OpenCV 5.1.0.95 with IPP's AVX2 code path (l9): KCF "
+                   "measures 195 of the 221 frames (88 %); 90 % before (the environment of "
+                   "December 15); with IPP's AVX-512 path (k0) it passes")
 def test_dashcam_measures_nine_frames_in_ten(dashcam_default):
     _, causal, _ = dashcam_default
     assert sum(s.flag == "ok" for s in causal) > 0.9 * len(causal)

@@ -127,10 +127,10 @@ def test_pitch_found_while_running(camera):
     assert not Speedometer(camera, SpeedConfig(), 1.4, camera_pitch_deg=2.0).set_pitch(6.0)
 
 
-@pytest.mark.xfail(strict=True, reason="OpenCV 5.1.0.95 / NumPy 2.4.6: the one road point "
-                   "measured before the pitch (frame 3) is a false KCF match, 20.7 m/s with "
-                   "the pitch; the final moving average spreads it over half a second: frames "
-                   "3-14 read 8.95 m/s")
+@pytest.mark.xfail(strict=False, reason="OpenCV 5.1.0.95 with IPP's AVX2 code path (l9): the one "
+                   "road point measured before the pitch (frame 3) is a false KCF match, 20.7 "
+                   "m/s with the pitch; the final moving average spreads it over half a second: "
+                   "frames 3-14 read 8.95 m/s. With IPP's AVX-512 path (k0) it passes")
 def test_pitch_found_while_running_recomputes_the_first_frames(camera):
     meter, _ = _pitch_found_after_five_frames(camera)
     final = np.array([s.smoothed for s in meter.finish()])
