@@ -322,10 +322,17 @@ class Settings:
     user_config: str | None
     preset: str
     timeout: float = RUN_TIMEOUT_S
+    numerics: dict[str, str] = field(default_factory=dict)  # environment of the runs
 
 
-def _child_env() -> dict[str, str]:
-    env = dict(os.environ)
+# NumPy's and OpenCV's code without AVX-512, on a machine that has it: the README's table
+# was measured on one without (docs/accuracy.md, how far the figures move with the machine)
+AVX2_NUMERICS = {"NPY_DISABLE_CPU_FEATURES": "X86_V4,AVX512_ICL,AVX512_SPR",
+                 "OPENCV_IPP": "avx2", "OPENCV_CPU_DISABLE": "AVX512-SKX,AVX512-CLX"}
+
+
+def _child_env(numerics: dict[str, str] | None = None) -> dict[str, str]:
+    env = dict(os.environ) | (numerics or {})
     env["PYTHONPATH"] = os.pathsep.join([str(DASHVO_SRC)] + (
         [env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
     env.setdefault("MPLBACKEND", "Agg")
@@ -461,10 +468,11 @@ def _last_line(text: str) -> str:
     return lines[-1] if lines else "(no output)"
 
 
-def _run(cmd: list[str], timeout: float) -> tuple[int, str]:
+def _run(cmd: list[str], timeout: float, numerics: dict[str, str] | None = None
+         ) -> tuple[int, str]:
     try:
         r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout,
-                           env=_child_env())
+                           env=_child_env(numerics))
     except subprocess.TimeoutExpired:
         return -1, f"timed out after {timeout:.0f} s"
     return r.returncode, "" if r.returncode == 0 else _last_line(r.stderr or r.stdout)
@@ -606,7 +614,7 @@ def execute(task: Task, s: Settings) -> Outcome:
             cmd = [sys.executable, str(BENCH_DIR / "peer.py"), str(inp), "--out", str(out),
                    *PEER_ARGS[d.kind]]
         o.metrics["command"] = " ".join(shlex.quote(c) for c in cmd[1:])
-        rc, err = _run(cmd, s.timeout)
+        rc, err = _run(cmd, s.timeout, s.numerics)
         o.wall_s = time.perf_counter() - start
         if rc != 0:
             o.error = err
@@ -745,16 +753,23 @@ def dashvo_revision() -> str:
     return f"dashvo {dashvo.__version__}, {rev} ({DASHVO_SRC})"
 
 
-def numerics_line() -> str:
-    """NumPy's and OpenCV's code paths on this machine (dashvo.numerics): the same code and
-    seed read other figures where they differ."""
-    from dashvo.numerics import numeric_paths
-
-    n = numeric_paths()
-    simd = " ".join(n.numpy_simd) if n.numpy_simd is not None else "unknown"
-    return (f"NumPy {n.numpy} (SIMD {simd or 'baseline only'}), OpenCV {n.opencv} (IPP "
-            f"{n.opencv_ipp or 'off'}); docs/accuracy.md, how far the figures move with the "
-            "machine")
+def numerics_line(numerics: dict[str, str]) -> str:
+    """NumPy's and OpenCV's code paths in a run with the environment `numerics` added
+    (dashvo.numerics, asked of a child like the runs): the same code and seed read other
+    figures where they differ."""
+    script = ("import json; from dashvo.numerics import numeric_paths; "
+              "print(json.dumps(numeric_paths().to_dict()))")
+    try:
+        out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                             timeout=60, env=_child_env(numerics), check=True)
+        n = json.loads(out.stdout)
+    except (OSError, subprocess.SubprocessError, ValueError):
+        return "unknown"
+    simd = " ".join(n["numpy_simd"]) if n["numpy_simd"] is not None else "unknown"
+    env = "".join(f"; {k}={v}" for k, v in numerics.items())
+    return (f"NumPy {n['numpy']} (SIMD {simd or 'baseline only'}), OpenCV {n['opencv']} (IPP "
+            f"{n['opencv_ipp'] or 'off'}){env}; docs/accuracy.md, how far the figures move "
+            "with the machine")
 
 
 def _children_cpu_s() -> float:
@@ -801,6 +816,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--shown-at", type=float, metavar="FPS",
                     help="KITTI drives only: converted to FPS frames/s by showing frames "
                          "again (a frame-rate converter's repeats)")
+    ap.add_argument("--numerics", choices=("native", "avx2"), default="native",
+                    help="the runs' NumPy and OpenCV code: this CPU's own (default) or their "
+                         "AVX2 code where the CPU has AVX-512 (the README's table)")
     ap.add_argument("--timeout", type=float, default=RUN_TIMEOUT_S,
                     help=f"seconds per run (default {RUN_TIMEOUT_S:g})")
     args = ap.parse_args(argv)
@@ -809,6 +827,7 @@ def main(argv: list[str] | None = None) -> int:
         print("set DASHVO_DATA to the shared data folder", file=sys.stderr)
         return 2
     data = Path(data_env).resolve()
+    numerics = AVX2_NUMERICS if args.numerics == "avx2" else {}
     extra, user_config, preset = split_extra_args(args.dashvo_arg)
     drives = [d for d in DRIVES if d.name in args.drives]
     if args.every < 1 or (args.every > 1 and any(d.kind != "kitti" for d in drives)):
@@ -830,7 +849,7 @@ def main(argv: list[str] | None = None) -> int:
         work = Path(args.work).resolve() if args.work else Path(tmp)
         work.mkdir(parents=True, exist_ok=True)
         run_data, drives = prepare_drives(data, work, drives, args.every, args.shown_at)
-        s = Settings(run_data, work, extra, user_config, preset, args.timeout)
+        s = Settings(run_data, work, extra, user_config, preset, args.timeout, numerics)
         tasks = make_tasks(drives, seeds, not args.no_peer)
         with ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
             outcomes = list(pool.map(lambda t: execute(t, s), tasks))
@@ -840,7 +859,7 @@ def main(argv: list[str] | None = None) -> int:
     seed_text = ("config default (speed.seed, motion.seed as configured)" if seeds == [None]
                  else " ".join(str(x) for x in seeds))
     print(f"dashvo accuracy bench: {dashvo_revision()}")
-    print(f"numerics: {numerics_line()}")
+    print(f"numerics of the runs: {numerics_line(numerics)}")
     every = f" (every {args.every}-th frame)" if args.every > 1 else ""
     if args.shown_at is not None:
         every = f" (shown at {args.shown_at:g} frames/s, frames repeated)"

@@ -195,3 +195,20 @@ def test_every_kth_frame_keeps_images_poses_and_times_together(tmp_path):
     acc.subsample_kitti(src, tmp_path / "b", 2)
     assert np.allclose([float(t) for t in (tmp_path / "b" / "times.txt").read_text().split()],
                        [0.0, 0.208, 0.416, 0.624])
+
+
+@pytest.mark.skipif(__import__("platform").machine() not in ("x86_64", "AMD64"),
+                    reason="NumPy's X86_V4 target and OpenCV's IPP exist on x86-64 only")
+def test_avx2_numerics_reach_the_runs():
+    """`--numerics avx2`: the runs see the environment that turns NumPy's and OpenCV's
+    AVX-512 code off (the README's table), and the header says which code they took."""
+    env = acc._child_env(acc.AVX2_NUMERICS)
+    assert all(env[k] == v for k, v in acc.AVX2_NUMERICS.items())
+    line = acc.numerics_line(acc.AVX2_NUMERICS)
+    native = acc.numerics_line({})
+
+    def simd(text: str) -> set[str]:
+        return set(text.split("(SIMD ", 1)[1].split(")", 1)[0].split())
+
+    assert not {"X86_V4", "AVX512_ICL", "AVX512_SPR"} & simd(line)
+    assert simd(line) <= simd(native) and "(k0)" not in line
