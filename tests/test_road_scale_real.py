@@ -337,8 +337,9 @@ def test_synthetic_highway_drive_is_measured_through_short_lived_road_points(hig
     AVX-512 code) and with those off (AVX2, the machine these bounds were first set on):
     windows with a length 27-33 -> 7-10 and 30-38 -> 10-13, median road points 12-13 -> 5-6,
     path -0.3..+4.5 % -> -5.0..+0.7 % and +1.9..+4.8 % -> +3.1..+9.1 % (medians of seeds
-    0-2 |0.1| -> |4.5| and 3.8 -> 6.3 %). Both runs warn that the scale is uncertain on the
-    AVX-512 machine (the road in under half the windows); without partial tracks always."""
+    0-2 of the errors' size 0.3 -> 4.5 % and 3.8 -> 6.3 %). On the AVX-512 machine the run
+    with partial tracks warns that the scale is uncertain too (the road in under half the
+    windows); without partial tracks every run warns."""
     plain, whole = [], []
     for seed in (0, 1, 2):
         plain.append(_seeded(tmp_path / f"o{seed}", highway, seed, "--camera-height", 1.5,
