@@ -260,6 +260,12 @@ def main() -> None:
                     base[name][v].append(run_child(
                         path, v, config=args.baseline_config or args.config,
                         src=args.baseline_src))
+    from dashvo.numerics import numeric_paths
+
+    n = numeric_paths()
+    print(f"NumPy {n.numpy} (SIMD {' '.join(n.numpy_simd or []) or 'unknown'}), OpenCV "
+          f"{n.opencv} (IPP {n.opencv_ipp or 'off'}); the same code reads other speeds on "
+          "other CPUs")
     print(f"processing width {width} px; {args.rounds} interleaved rounds; plane scale at a "
           f"camera height of {CAMERA_HEIGHT_M} m; configuration {args.config or 'default'}")
     for name, path in clips:
