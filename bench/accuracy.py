@@ -755,21 +755,19 @@ def dashvo_revision() -> str:
 
 def numerics_line(numerics: dict[str, str]) -> str:
     """NumPy's and OpenCV's code paths in a run with the environment `numerics` added
-    (dashvo.numerics, asked of a child like the runs): the same code and seed read other
-    figures where they differ."""
-    script = ("import json; from dashvo.numerics import numeric_paths; "
-              "print(json.dumps(numeric_paths().to_dict()))")
+    (asked of a child like the runs: `python -m dashvo.numerics`): the same code and seed
+    read other figures where they differ."""
+    from dashvo.numerics import NumericPaths
+
     try:
-        out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
-                             timeout=60, env=_child_env(numerics), check=True)
-        n = json.loads(out.stdout)
-    except (OSError, subprocess.SubprocessError, ValueError):
+        out = subprocess.run([sys.executable, "-m", "dashvo.numerics"], capture_output=True,
+                             text=True, timeout=60, env=_child_env(numerics), check=True)
+        paths = NumericPaths(**json.loads(out.stdout))
+    except (OSError, subprocess.SubprocessError, ValueError, TypeError):
         return "unknown"
-    simd = " ".join(n["numpy_simd"]) if n["numpy_simd"] is not None else "unknown"
     env = "".join(f"; {k}={v}" for k, v in numerics.items())
-    return (f"NumPy {n['numpy']} (SIMD {simd or 'baseline only'}), OpenCV {n['opencv']} (IPP "
-            f"{n['opencv_ipp'] or 'off'}){env}; docs/accuracy.md, how far the figures move "
-            "with the machine")
+    return (f"{paths.describe()}{env}; docs/accuracy.md, how far the figures move with the "
+            "machine")
 
 
 def _children_cpu_s() -> float:

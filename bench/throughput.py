@@ -262,10 +262,7 @@ def main() -> None:
                         src=args.baseline_src))
     from dashvo.numerics import numeric_paths
 
-    n = numeric_paths()
-    print(f"NumPy {n.numpy} (SIMD {' '.join(n.numpy_simd or []) or 'unknown'}), OpenCV "
-          f"{n.opencv} (IPP {n.opencv_ipp or 'off'}); the same code reads other speeds on "
-          "other CPUs")
+    print(f"{numeric_paths().describe()}; the same code reads other speeds on other CPUs")
     print(f"processing width {width} px; {args.rounds} interleaved rounds; plane scale at a "
           f"camera height of {CAMERA_HEIGHT_M} m; configuration {args.config or 'default'}")
     for name, path in clips:

@@ -17,13 +17,10 @@ import dashvo
 from dashvo.numerics import numeric_paths
 from dashvo.options import RunOptions
 
-_SCRIPT = "import json; from dashvo.numerics import numeric_paths; " \
-          "print(json.dumps(numeric_paths().to_dict()))"
-
 
 def _paths_with(**env: str) -> dict:
-    """numeric_paths() of a fresh interpreter with `env` added to this one's environment."""
-    out = subprocess.run([sys.executable, "-c", _SCRIPT], env=os.environ | env,
+    """`python -m dashvo.numerics` with `env` added to this one's environment."""
+    out = subprocess.run([sys.executable, "-m", "dashvo.numerics"], env=os.environ | env,
                          capture_output=True, text=True, timeout=120, check=True)
     return json.loads(out.stdout)
 
@@ -33,6 +30,8 @@ def test_the_paths_name_the_libraries_in_use():
     assert n.numpy == np.__version__ and n.opencv == cv2.__version__
     assert "SSE" in n.opencv_cpu or "NEON" in n.opencv_cpu
     assert n.numpy_simd is None or all(isinstance(t, str) for t in n.numpy_simd)
+    assert n.describe().startswith(f"NumPy {np.__version__} (SIMD ")
+    assert f"OpenCV {cv2.__version__} (IPP " in n.describe()
 
 
 @pytest.mark.skipif(platform.machine() not in ("x86_64", "AMD64"),

@@ -6,12 +6,14 @@ its sorts' order of equal keys; OpenCV's IPP in its AVX-512 or AVX2 build), and 
 trajectory, built from thousands of such results, goes its own way once one decision of
 a robust fit flips. On 24 December the same code read snippet_a's ATE 0.103 % with that
 code off (NPY_DISABLE_CPU_FEATURES=X86_V4,AVX512_ICL,AVX512_SPR, OPENCV_IPP=avx2) and
-0.132 % with it on (docs/accuracy.md). summary.json records the paths a run took.
+0.132 % with it on (docs/accuracy.md). summary.json records the paths a run took;
+`python -m dashvo.numerics` prints those of a fresh process as JSON.
 """
 
 from __future__ import annotations
 
 import importlib
+import json
 from dataclasses import asdict, dataclass
 
 import cv2
@@ -33,6 +35,13 @@ class NumericPaths:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    def describe(self) -> str:
+        """One line: "NumPy 2.4.6 (SIMD X86_V3 X86_V4), OpenCV 5.1.0 (IPP ippIP ... (k0) ...)"."""
+        simd = "unknown" if self.numpy_simd is None else " ".join(self.numpy_simd) or \
+            "baseline only"
+        return (f"NumPy {self.numpy} (SIMD {simd}), OpenCV {self.opencv} "
+                f"(IPP {self.opencv_ipp or 'off'})")
 
 
 def numeric_paths() -> NumericPaths:
@@ -63,3 +72,6 @@ def _ipp() -> str | None:
 
 
 __all__ = ["NumericPaths", "numeric_paths"]
+
+if __name__ == "__main__":  # `python -m dashvo.numerics`: the paths a fresh process takes
+    print(json.dumps(numeric_paths().to_dict()))
